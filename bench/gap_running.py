@@ -9,8 +9,12 @@ on cycle 3 (held out): pelvis residual force / moment RMS before and after re-ru
 the chosen effects. Published (shared/data/.../run5/SOURCE.md): RRA (Fox 2024) mean residual
 forces 1-5 N after, RMS of the RRA residual actuators 11-18 N; AddBiomechanics 8.22 N and
 42.7 N·m (frame-averaged magnitudes after its own kinematics + mass optimisation).
+After the registered effects, the report offers dynamically consistent kinematics as a remedy
+(skimsk.gap.consistent_remedy, ``--consistent-kinematics`` of ``skimsk gap``): how much of the
+held-out residual kinematics that obey Newton's laws with the measured GRFs remove, and the
+marker RMS that costs against the IK's (the markers' own error); ``--no-consistent`` skips it.
 
-    python bench/gap_running.py [--shared ../shared/data] [--out out/gap_running]
+    python bench/gap_running.py [--shared ../shared/data] [--out out/gap_running] [--no-consistent]
 Last line: JSON {"bench": "gap_running", ...}.
 """
 from __future__ import annotations
@@ -47,6 +51,8 @@ def main(argv=None) -> int:
     ap.add_argument("--shared", default=os.environ.get("SKIMSK_SHARED_DATA",
                                                        str(ROOT.parent / "shared" / "data")))
     ap.add_argument("--out", default=str(ROOT.parent / "out" / "gap_running"))
+    ap.add_argument("--no-consistent", action="store_true",
+                    help="skip the dynamically consistent kinematics remedy (a ~45 s solve)")
     args = ap.parse_args(argv)
     h = Path(args.shared) / "hamner2013_subject01"
     r5 = h / "run5"
@@ -58,7 +64,7 @@ def main(argv=None) -> int:
                                   grf=r5 / "Run_5_grf.xml", trc=r5 / "Run_5.trc", out=out))
     from skimsk.gap.cli import run_setup
     t0 = time.time()
-    rep, paths = run_setup(setup)
+    rep, paths = run_setup(setup, consistent=not args.no_consistent)
     wall = time.time() - t0
     s = rep.selected or {}
     chans = {(r["stage"], r["channel"], r["window"]): r for r in rep.channels}
@@ -106,13 +112,56 @@ def main(argv=None) -> int:
         for e in kin:
             print(f"  {e['label']}: {np.round(e['params']['offset_m'], 4).tolist()} m, "
                   f"explained {100 * e['heldout_explained']:.1f}%")
+    extra = {}
+    for r in rep.remedies:
+        if not r.get("applicable"):
+            print(f"\nremedy: {r['summary']}")
+            continue
+        x, mk = r["residual"], r["markers"]
+        print("\nremedy about the kinematics (not part of the verdict): " + r["summary"])
+        print("| held-out cycle 3 | force RMS X Y Z (N) | moment RMS X Y Z (N·m) | "
+              "force mean (N) | moment mean (N·m) |")
+        print("|---|---|---|---|---|")
+        pa = x["per_axis"]
+        for lab, k in (("before (ID on the IK, 15 Hz)", "before"),
+                       ("consistent kinematics (ID on q, v, a)", "after"),
+                       ("consistent q, spline derivatives", "after_spline")):
+            rk, mkey = ("rms_" + k, "mean_" + k) if k != "after_spline" else (
+                "rms_after_spline", "mean_after_spline")
+            def f3(c, key, pa=pa):
+                return " ".join(f"{pa[i][key]:.2f}" for i in c)
+            print(f"| {lab} | {f3(range(3), rk)} | {f3(range(3, 6), rk)} | "
+                  f"{f3(range(3), mkey)} | {f3(range(3, 6), mkey)} |")
+        print("| RRA, Fox 2024 (RMS of residual actuators; mean forces after) | 11-18 | 13-18 | "
+              "1-5 | - |")
+        print(f"markers: RMS {100 * mk['rms_after_m']:.2f} cm (consistent) vs "
+              f"{100 * mk['rms_before_m']:.2f} cm (IK, {mk['error_source']}); coordinates "
+              f"changed {r['coordinate_change_rms_deg']:.2f} deg RMS; solve "
+              f"{r['solver']['cpu_s_total']:.1f} s CPU")
+        def rnd(v):
+            return [round(float(u), 3) for u in v]
+        extra = {"consistent_force_removed_fraction": round(x["force_removed_fraction"], 4),
+                 "consistent_moment_removed_fraction": round(x["moment_removed_fraction"], 4),
+                 "consistent_after_force_rms_N": round(x["force_rms_after_N"], 3),
+                 "consistent_after_moment_rms_Nm": round(x["moment_rms_after_Nm"], 3),
+                 "consistent_force_rms_axes_N": rnd(a["rms_after"] for a in pa[:3]),
+                 "consistent_moment_rms_axes_Nm": rnd(a["rms_after"] for a in pa[3:]),
+                 "consistent_force_mean_axes_N": rnd(a["mean_after"] for a in pa[:3]),
+                 "consistent_moment_mean_axes_Nm": rnd(a["mean_after"] for a in pa[3:]),
+                 "consistent_spline_force_rms_N": round(x["force_rms_after_spline_N"], 3),
+                 "consistent_spline_moment_rms_Nm": round(x["moment_rms_after_spline_Nm"], 3),
+                 "consistent_marker_rms_m": round(mk["rms_after_m"], 5),
+                 "ik_marker_rms_m": round(mk["rms_before_m"], 5),
+                 "consistent_beyond_marker_error_m": round(mk["beyond_error_m"], 5),
+                 "consistent_within_marker_error": mk["within_error"],
+                 "consistent_solve_cpu_s": round(r["solver"]["cpu_s_total"], 1)}
     for k, p in paths.items():
         print(f"{k}: {p}")
     print(json.dumps({"bench": "gap_running", "before_force_rms_N": round(float(bF), 3),
                       "after_force_rms_N": round(float(aF), 3),
                       "before_moment_rms_Nm": round(float(bM), 3),
                       "after_moment_rms_Nm": round(float(aM), 3),
-                      "effects": list(s.get("effects", [])), "verdict": rep.verdict}))
+                      "effects": list(s.get("effects", [])), "verdict": rep.verdict, **extra}))
     return 0
 
 

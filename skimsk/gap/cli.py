@@ -30,6 +30,10 @@ Setup keys (units in names; paths relative to the setup file)::
     min_mass_frac = 0.03               # bodies lighter than this share of the total are no candidates
     com = true                         # also a COM offset (default: the mass added at the COM)
     [attribution]                      # n_boot, n_null, max_combo, min_explained, block_s, seed
+    consistent_kinematics = false      # true: also offer dynamically consistent kinematics as a
+                                       # remedy (skimsk.gap.consistent_remedy; ~0.25 s CPU/frame
+                                       # on a 37-dof lab model); or a table of tracking weights
+                                       # (skimsk.tracking.consistent.TrackingSettings keys)
 """
 from __future__ import annotations
 
@@ -142,10 +146,11 @@ def case_from_setup(cfg: dict, out_dir: Path, *, trial=None) -> GapCase:
 
 
 def run_setup(target, setup=None, output_dir=None, plots: bool = True,
-              edge_s: float | None = None):
+              edge_s: float | None = None, consistent: bool | None = None):
     """Diagnose; returns (GapReport, {artifact: path}). ``edge_s``: for a trial folder run
     through the turn pipeline, the trial ends (s) left out of the windows (default
-    :data:`skimsk.pipeline.turn.EDGE_S`)."""
+    :data:`skimsk.pipeline.turn.EDGE_S`). ``consistent``: also offer dynamically consistent
+    kinematics as a remedy (None: the setup's ``consistent_kinematics``, default off)."""
     from .report import diagnose, write_report
     target = Path(target)
     trial = None
@@ -154,7 +159,7 @@ def run_setup(target, setup=None, output_dir=None, plots: bool = True,
         trial = read_trial(target)
         setup = Path(setup) if setup else target / "gap.toml"
         if not setup.is_file():
-            return _run_trial_pipeline(trial, target, output_dir, plots, edge_s)
+            return _run_trial_pipeline(trial, target, output_dir, plots, edge_s, consistent)
     else:
         setup = target
     cfg = load_setup(setup)
@@ -166,7 +171,14 @@ def run_setup(target, setup=None, output_dir=None, plots: bool = True,
         att = {k: cfg["attribution"][k] for k in ATTR_KEYS if k in cfg.get("attribution", {})}
         from .effects import make_effects
         effects = make_effects(cfg.get("effects"), cfg.get("effect_options"))
+        ck = cfg.get("consistent_kinematics", False)
+        if consistent is not None:
+            ck = (ck if isinstance(ck, dict) else True) if consistent else False
+        from .consistent_remedy import offer, settings_from
+        ck = settings_from(ck)          # checked before the diagnosis runs
         rep = diagnose(case, effects, train=cfg.get("train"), test=cfg.get("test"), **att)
+        if ck is not None:
+            offer(rep, case, ck, cfg.get("test"))
     return rep, write_report(rep, case, out_dir, plots=plots)
 
 
@@ -207,9 +219,11 @@ def trial_case(trial, work_dir, edge_s=None, progress=None):
     return case, {"log": log}
 
 
-def _run_trial_pipeline(trial, target: Path, output_dir, plots: bool, edge_s=None):
+def _run_trial_pipeline(trial, target: Path, output_dir, plots: bool, edge_s=None,
+                        consistent: bool | None = None):
     """A trial folder without a gap setup: :func:`trial_case`, then the diagnosis with every
-    registered candidate. Progress on stderr."""
+    registered candidate (and, when ``consistent``, the consistent-kinematics remedy). Progress
+    on stderr."""
     import sys
     from .report import diagnose, write_report
     out_dir = Path(output_dir or target / "gap")
@@ -219,6 +233,10 @@ def _run_trial_pipeline(trial, target: Path, output_dir, plots: bool, edge_s=Non
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         rep = diagnose(case)
+        if consistent:
+            from .consistent_remedy import offer, settings_from
+            print("  gap: dynamically consistent kinematics ...", file=sys.stderr, flush=True)
+            offer(rep, case, settings_from(True))
     out_dir.mkdir(parents=True, exist_ok=True)
     return rep, write_report(rep, case, out_dir, plots=plots)
 
@@ -292,6 +310,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="several trials: submit to this dask.distributed scheduler "
                              "(e.g. tcp://host:8786; needs skimsk[cluster])")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--consistent-kinematics", dest="consistent", action="store_true",
+                        default=None,
+                        help="also offer dynamically consistent kinematics as a remedy: how much "
+                             "of the residual it removes within the markers' error (a tracking "
+                             "solve: ~45 s on a 2 s lab trial; off unless asked, or the setup's "
+                             "consistent_kinematics = true)")
+    parser.add_argument("--no-consistent-kinematics", dest="consistent", action="store_false",
+                        help="do not, even when the setup asks for it")
 
 
 def _is_target(p: Path) -> bool:
@@ -317,10 +343,12 @@ def expand_targets(targets) -> list[Path]:
     return out
 
 
-def run_one(target: str, setup=None, output_dir=None, plots: bool = True, edge_s=None) -> dict:
+def run_one(target: str, setup=None, output_dir=None, plots: bool = True, edge_s=None,
+            consistent: bool | None = None) -> dict:
     """One trial's diagnosis (what a worker of ``skimsk gap T1 T2 ...`` runs): its report
     written, a small summary returned (verdict, reason, selected effects, artefact paths)."""
-    rep, paths = run_setup(target, setup, output_dir, plots=plots, edge_s=edge_s)
+    rep, paths = run_setup(target, setup, output_dir, plots=plots, edge_s=edge_s,
+                           consistent=consistent)
     return {"verdict": rep.verdict, "reason": rep.reason,
             "selected": [e["label"] for e in rep.effects if e["selected"]],
             "paths": {k: str(p) for k, p in paths.items()}}
@@ -351,7 +379,8 @@ def run_many(args, targets: list[Path]) -> int:
         names.append(name)
         out = str(Path(args.output_dir) / name) if args.output_dir else None
         jobs.append(Job(name, "skimsk.gap.cli:run_one", (str(t), args.setup, out),
-                        dict(plots=not args.no_plot, edge_s=args.edge_s)))
+                        dict(plots=not args.no_plot, edge_s=args.edge_s,
+                             consistent=getattr(args, "consistent", None))))
     results = run_jobs(jobs, workers=args.workers, scheduler=args.scheduler,
                        progress=not args.no_progress, desc="gap")
     rows = []
@@ -382,7 +411,7 @@ def run(args) -> int:
     if len(targets) > 1:
         return run_many(args, targets)
     rep, paths = run_setup(targets[0], args.setup, args.output_dir, plots=not args.no_plot,
-                           edge_s=args.edge_s)
+                           edge_s=args.edge_s, consistent=getattr(args, "consistent", None))
     print(f"verdict: {rep.verdict} - {rep.reason}")
     for e in rep.effects[:5]:
         print(f"  {e['label']:<32} CV explained {100 * e['cv_explained']:6.2f}%  held-out "
@@ -390,6 +419,8 @@ def run(args) -> int:
               f"{100 * e['heldout_shrink']:5.1f}%{'  (selected)' if e['selected'] else ''}")
     for n in rep.notes:
         print(f"  note: {n}")
+    for r in rep.remedies:
+        print(f"  remedy (kinematics, not part of the verdict): {r['summary']}")
     for k, p in paths.items():
         print(f"{k}: {p}")
     return 0

@@ -6,7 +6,9 @@ and plots (heat map, ranking with confidence intervals, before/after traces).
 "heldout_explained", "cv_explained", "channels", "stage", "significant", "at_bound", "bic", "dbic",
 "confounded_with", "separate_by", "selected"}``), ``selected`` (the chosen combination with its
 held-out shrink, predicted and re-run), ``channels`` (the gap map: ``stage, channel, window,
-before, after, noise_floor, units`` + SI values), ``top_channels``, ``stages``, ``notes``, ``windows`` ([name, t0 s, t1 s] of the gap map's columns).
+before, after, noise_floor, units`` + SI values), ``top_channels``, ``stages``, ``notes``, ``windows`` ([name, t0 s, t1 s] of the gap map's columns),
+``remedies`` (remedies about the kinematics when asked for, :mod:`skimsk.gap.consistent_remedy`;
+no part of the verdict).
 Re-run: the selected effects are added to the model / loads at their fitted values and inverse
 dynamics is run again (not only the regression); its held-out residual is reported beside the
 prediction.
@@ -23,6 +25,7 @@ import pinocchio as pin
 from .._atomic import atomic_savefig, atomic_write_text
 from ..errors import InputError
 from .attribution import attribute
+from .consistent_remedy import remedies_markdown
 from .effects import NotApplicable, make_effects
 from .gapmap import plot_heatmap, stage_rows, top_channels
 
@@ -44,13 +47,15 @@ class GapReport:
     unexplained: list = field(default_factory=list)
     origin_stage: str | None = None
     fit_quality: dict | None = None
+    remedies: list = field(default_factory=list)   # remedies about the kinematics (opt-in)
 
     def to_dict(self) -> dict:
         return {"verdict": self.verdict, "reason": self.reason, "origin_stage": self.origin_stage,
                 "selected": self.selected, "unexplained": self.unexplained,
                 "chain": self.chain, "fit_quality": self.fit_quality, "stages": self.stages,
                 "effects": self.effects, "channels": self.channels,
-                "top_channels": self.top_channels, "notes": self.notes}
+                "top_channels": self.top_channels, "notes": self.notes,
+                "remedies": self.remedies}
 
 
 def _jsonable(x):
@@ -546,7 +551,8 @@ def to_markdown(rep: GapReport) -> str:
                    f"{100 * e['heldout_explained']:.2f}% | "
                    f"{100 * e['heldout_shrink']:.1f}% | {_fmt(e['params'])} | {_fmt(e['ci'])} | "
                    f"{'; '.join(note)} |")
-    out += ["", "## Top channels per stage (RMS / noise floor, worst window)", ""]
+    out += [""] + remedies_markdown(rep.remedies)
+    out += ["## Top channels per stage (RMS / noise floor, worst window)", ""]
     for c in rep.top_channels:
         out.append(f"- {c['stage']}:{c['channel']} in {c['window']}: {c['before']:.3g} {c['units']} "
                    f"({c['ratio']:.1f}x the noise floor {c['noise_floor']:.3g})")
