@@ -95,20 +95,41 @@ def test_remedy_removes_the_run5_residual_within_the_markers_error(solved):
     assert "the gap is within the measurement's error" in r["summary"]
 
 
-def test_remedy_beyond_a_tight_marker_error_says_by_how_much(solved):
+def test_a_force_no_kinematics_allows_is_removed_only_beyond_the_markers_error(solved):
+    """A phantom 1500 N horizontal force on the pelvis (a load error, not a kinematic one): the
+    consistent kinematics must accelerate the COM by F/m more (Newton), which over the 0.2 s
+    window moves the COM by at least F/(2m) T²/(6 sqrt 5) = 3 cm RMS from any motion
+    consistent without it (the residual of t²'s best straight line): beyond the markers' error."""
+    import pinocchio as pin
+    from skimsk.dynamics.loads import MeasuredForce
     from skimsk.gap import consistent_remedy as R
-    case, res, moving, r, _ = solved
-    K = len(case.marker_frames())
-    # the same solution judged against markers known to 2 mm (1.15 mm per axis)
-    tight = replace(case, kinematic_noise_floor=np.full(3 * K, 0.002 / np.sqrt(3)), _cache={})
-    r2 = R.judge(tight, res, windows=["c"], frozen=moving)
-    mk = r2["markers"]
-    assert mk["error_source"] == "the keypoints' noise floor"
-    assert abs(mk["error_m"] - 0.002) < 1e-12
-    assert not mk["within_error"] and not r2["removes_within_error"]
-    assert abs(mk["beyond_error_m"] - (r["markers"]["rms_after_m"] - 0.002)) < 1e-12
-    assert f"only by moving the markers {1000 * mk['beyond_error_m']:.1f} mm beyond" in r2["summary"]
-    assert r2["residual"] == r["residual"]       # the residual does not depend on the judging
+    case, res0, _, r0, _ = solved
+    t = case.time_s
+    F = np.array([1500.0, 0.0, 0.0])
+    bias = MeasuredForce("pelvis", t, np.tile(F, (t.size, 1)), np.zeros((t.size, 3)),
+                         name="phantom")
+    biased = replace(case, loads=case.loads + (bias,), _cache={})
+    res, moving = R.solve(biased)
+    r = R.judge(biased, res, windows=["c"], frozen=moving)
+    assert res.stats["success"] and moving == []
+    pm = case.base_pin_model
+    data = pm.createData()
+
+    def acom(m):
+        return np.array([(pin.centerOfMass(pm, data, q, v, a), data.acom[0].copy())[1]
+                         for q, v, a in zip(m.q, m.v, m.a)])
+    da = acom(res.motion) - acom(res0.motion)
+    inner = slice(2, -2)
+    assert np.allclose(da[inner].mean(0), F / case.mass_kg, atol=0.05 * 1500 / case.mass_kg)
+    mk = r["markers"]
+    assert r["residual"]["per_axis"][0]["rms_after"] < 5.0
+    assert not mk["within_error"] and not r["removes_within_error"]
+    assert mk["error_source"] == "the IK marker RMS"
+    assert mk["error_m"] == r0["markers"]["error_m"]
+    assert abs(mk["beyond_error_m"] - (mk["rms_after_m"] - mk["error_m"])) < 1e-12
+    assert mk["rms_after_m"] > np.hypot(r0["markers"]["rms_after_m"], 0.02)
+    assert (f"only by moving the markers {1000 * mk['beyond_error_m']:.1f} mm beyond"
+            in r["summary"])
 
 
 def test_gap_report_offers_the_remedy_after_the_effects_without_changing_the_verdict(

@@ -14,9 +14,10 @@ independent of the transcription's derivatives, on the consistent q alone differ
 OpenSim's quintic spline (no filter). Both are evaluated on the report's held-out windows
 (the solve covers every frame of the case: it fits no parameter on the training windows).
 
-The markers' error it is judged against: the keypoints' noise floor when the case knows it
-(a trial folder: the triangulation noise through the smoothing), else the case's own marker
-RMS (the IK's: what a rigid-segment model already leaves of the markers). Within it, the
+The markers' error it is judged against: the case's own marker RMS (the IK's: what a
+rigid-segment model already leaves of the markers), or the keypoints' noise floor when the
+case knows it (a trial folder: the triangulation noise through the smoothing) and it is
+larger. Within it (marker RMS after <= that error), the
 residual can be removed by kinematics the markers allow: the gap is within the measurement's
 error (the registered effects' verdict still says which physical effect could cause it, the
 data cannot tell it from marker error). Beyond it, the kinematics alone cannot remove it.
@@ -38,6 +39,7 @@ LABEL = "dynamically consistent kinematics"
 STAGE = "kinematic/dynamic consistency"
 SPLINE_EDGE = 3          # frames left out at each end of the spline check (its free ends)
 REMOVED_FRACTION = 0.9   # "removes the residual": at least this part of both RMS (force, moment)
+NOISE_RATIO = 1.5        # a residual axis within this many noise floors is noise (as the verdicts)
 
 
 def settings_from(value):
@@ -197,6 +199,10 @@ def judge(case, res, *, windows=None, noise_floor_si=None, frozen=(), cpu0=None)
         if noise_floor_si is not None:
             row["noise_floor"] = float(noise_floor_si[c])
         per_axis.append(row)
+    if noise_floor_si is not None and all(a["rms_before"] <= NOISE_RATIO * a["noise_floor"]
+                                          for a in per_axis):
+        notes.append(f"the residual before is within {NOISE_RATIO:g}x its noise floor on every "
+                     "axis: what the remedy removes there is the measurement's noise")
 
     def vec_rms(X, m, cols):
         return float(np.sqrt(np.mean(np.sum(X[m][:, cols] ** 2, axis=1))))
@@ -223,8 +229,10 @@ def judge(case, res, *, windows=None, noise_floor_si=None, frozen=(), cpu0=None)
     if case.kinematic_noise_floor is not None:
         nf = np.asarray(case.kinematic_noise_floor, float).reshape(-1, 3)
         floor = float(np.sqrt(np.mean(np.sum(nf ** 2, axis=1))))
-    ref, src = (floor, "the keypoints' noise floor") if floor is not None else (
-        rms_in, "the IK marker RMS")
+    # the markers' error: what the case's own kinematics (IK) leave, or the keypoints' noise
+    # floor when that is larger (a model that already fits within the noise)
+    ref, src = (floor, "the keypoints' noise floor") if floor is not None and floor > rms_in \
+        else (rms_in, "the IK marker RMS")
     beyond = max(rms_out - ref, 0.0)
     mk = {"n": len(fids), "rms_before_m": rms_in, "rms_after_m": rms_out,
           "max_before_m": float(np.nanmax(e_in[sel])), "max_after_m": float(np.nanmax(e_out[sel])),
@@ -300,12 +308,14 @@ def remedies_markdown(remedies) -> list[str]:
                 f"{r['time_range_s'][1]:.3f} s; IPOPT {r['solver']['return_status']}, "
                 f"{r['solver']['iterations']} iterations, {r['solver']['cpu_s_total']:.1f} s CPU).",
                 "", "| axis | RMS before | RMS after | removed | mean before | mean after | "
-                "RMS after (spline) | mean after (spline) |", "|---|---|---|---|---|---|---|---|"]
+                "RMS after (spline) | mean after (spline) | noise floor |",
+                "|---|---|---|---|---|---|---|---|---|"]
         for a in x["per_axis"]:
+            nf = f"{a['noise_floor']:.3g}" if a.get("noise_floor") is not None else "-"
             out.append(f"| {a['channel']} ({a['unit']}) | {a['rms_before']:.3g} | "
                        f"{a['rms_after']:.3g} | {100 * a['removed_fraction']:.1f}% | "
                        f"{a['mean_before']:.3g} | {a['mean_after']:.3g} | "
-                       f"{a['rms_after_spline']:.3g} | {a['mean_after_spline']:.3g} |")
+                       f"{a['rms_after_spline']:.3g} | {a['mean_after_spline']:.3g} | {nf} |")
         out += ["", f"Markers ({mk['n']}): RMS {1000 * mk['rms_before_m']:.1f} mm (the case's "
                 f"kinematics) -> {1000 * mk['rms_after_m']:.1f} mm (max {1000 * mk['max_before_m']:.0f}"
                 f" -> {1000 * mk['max_after_m']:.0f} mm); the markers' error: {mk['error_source']} "
