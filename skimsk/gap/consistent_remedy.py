@@ -256,9 +256,12 @@ def judge(case, res, *, windows=None, noise_floor_si=None, frozen=(), cpu0=None)
            "solver": dict(res.stats, cpu_s_total=cpu), "frozen_loads": moving,
            "settings": {f.name: getattr(res.settings, f.name) for f in fields(res.settings)},
            "notes": notes}
-    out["removes_within_error"] = bool(mk["within_error"]
-                                       and resid["force_removed_fraction"] >= REMOVED_FRACTION
-                                       and resid["moment_removed_fraction"] >= REMOVED_FRACTION)
+    resid["after_within_noise_floor"] = (None if noise_floor_si is None else bool(all(
+        a["rms_after"] <= a["noise_floor"] for a in per_axis)))
+    out["removes_within_error"] = bool(mk["within_error"] and (
+        resid["after_within_noise_floor"] is True
+        or (resid["force_removed_fraction"] >= REMOVED_FRACTION
+            and resid["moment_removed_fraction"] >= REMOVED_FRACTION)))
     out["summary"] = summary_line(out)
     return out
 
@@ -277,8 +280,10 @@ def summary_line(r: dict) -> str:
             f"{1000 * mk['error_m']:.1f} mm")
     if mk["within_error"]:
         head = f"{LABEL} removes {rem} within the markers' error ({cost})"
-        tail = ("the residual can be removed by kinematics the markers allow: the gap is within "
-                "the measurement's error" if r["removes_within_error"] else
+        floor = (" (to within its noise floor on every axis)"
+                 if x.get("after_within_noise_floor") else "")
+        tail = (f"the residual can be removed{floor} by kinematics the markers allow: the gap is "
+                "within the measurement's error" if r["removes_within_error"] else
                 "part of the residual stays: kinematics the markers allow do not remove all of it")
     else:
         head = (f"{LABEL} removes {rem} only by moving the markers "
