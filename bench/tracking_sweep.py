@@ -20,7 +20,22 @@ sweep, and its qualitative findings checked from what the sweep wrote.
    - initial guess: each guess's status, objective and rmsd_deg_max (reported; the seed
      compared them).
 ``--sweep FILE`` checks the findings of another sweep file's results instead (no twin, no
-run unless --run). Last line: one JSON object.
+run unless --run).
+
+What the torque-driven sweep shows: "activation" is the joint-torque actuators' excitation
+(torque / its tau_max), so "redistributes among synergists" is read there as the excitations
+spread over the actuators (no muscles, no synergists); the ACL force is
+skimsk.knee.acl on the ID knee loads of the simulated motion and snow forces (no muscle
+forces). ``--muscles`` runs the seed's two effort studies muscle-driven instead (the 94
+muscles, boot and reserves as bench/tracking_muscles.py, ``--muscle-nodes`` mesh points,
+default 10, OUT/sweep_muscles): the w2 finding on the muscles' activations, and the exponent's
+redistribution among synergists from muscles.sto: per synergist group of each leg (quadriceps,
+hamstrings, triceps surae, gluteus maximus, hip abductors, adductors, hip flexors,
+dorsiflexors) the coefficient of variation of the muscles' time-mean activations, averaged
+over the groups, lower at the largest p than at the smallest. Its ACL force is the same ID-based
+estimate (skimsk.tracking.outputs adds no muscle forces to the knee), so its w2 trend follows
+the simulated motion and snow forces, not the muscles. No mesh or initial-guess study
+muscle-driven (their cost). Last line: one JSON object.
 """
 from __future__ import annotations
 
@@ -146,6 +161,98 @@ def initial_guess(sweep) -> dict:
             for v, _, s in _points(sweep, st)}
 
 
+MUSCLE_GROUPS = {           # synergists per leg (Hamner 2010 names, suffix _r / _l)
+    "quadriceps": ("rect_fem", "vas_med", "vas_int", "vas_lat"),
+    "hamstrings": ("semimem", "semiten", "bifemlh", "bifemsh"),
+    "triceps_surae": ("med_gas", "lat_gas", "soleus"),
+    "gluteus_maximus": ("glut_max1", "glut_max2", "glut_max3"),
+    "hip_abductors": ("glut_med1", "glut_med2", "glut_med3", "glut_min1", "glut_min2",
+                      "glut_min3"),
+    "adductors": ("add_brev", "add_long", "add_mag1", "add_mag2", "add_mag3"),
+    "hip_flexors": ("iliacus", "psoas"),
+    "dorsiflexors": ("tib_ant", "ext_dig", "ext_hal", "per_tert"),
+}
+
+
+def _synergist_spread(run) -> dict | None:
+    """Per synergist group and leg, the coefficient of variation of the muscles' time-mean
+    activations (muscles.sto) and the most active muscle's share of the group's sum; their
+    means over the groups. None without muscles.sto."""
+    from skimsk.tracking.sweep_plots import read_series
+    f = run.dir / "muscles.sto"
+    if not f.is_file():
+        return None
+    _, cols = read_series(f)
+    cv, top = {}, {}
+    for g, names in MUSCLE_GROUPS.items():
+        for side in "rl":
+            m = np.array([np.mean(np.abs(cols[f"{n}_{side}_activation"])) for n in names
+                          if f"{n}_{side}_activation" in cols])
+            if m.size < 2 or m.sum() <= 0:
+                continue
+            cv[f"{g}_{side}"] = float(np.std(m) / np.mean(m))
+            top[f"{g}_{side}"] = float(m.max() / m.sum())
+    if not cv:
+        return None
+    return {"cv_mean": float(np.mean(list(cv.values()))),
+            "top_share_mean": float(np.mean(list(top.values()))), "cv": cv}
+
+
+def synergists(sweep) -> dict:
+    """The effort exponent's redistribution of activation among synergists (muscle-driven)."""
+    st = _study(sweep, "objective.effort_exponent")
+    if st is None:
+        return {"holds": None, "note": "no study of objective.effort_exponent in this sweep"}
+    pts = [(v, _synergist_spread(r)) for v, r, s in _points(sweep, st) if s is not None]
+    pts = [(v, d) for v, d in pts if d is not None]
+    if len(pts) < 2:
+        return {"holds": None, "note": f"{len(pts)} finished runs with muscles.sto"}
+    lo, hi = pts[0][1], pts[-1][1]
+    changed = {g: round(hi["cv"][g] - lo["cv"][g], 4) for g in lo["cv"] if g in hi["cv"]}
+    return {"p": [v for v, _ in pts], "synergist_cv": [round(d["cv_mean"], 4) for _, d in pts],
+            "top_share": [round(d["top_share_mean"], 4) for _, d in pts],
+            "groups_more_even": sum(d < 0 for d in changed.values()),
+            "groups": len(changed), "cv_change_by_group": changed,
+            "holds": bool(hi["cv_mean"] < lo["cv_mean"])}
+
+
+def write_muscle_sweep(out: Path, twin: Path, nodes: int) -> Path:
+    """OUT/sweep_muscles.toml on OUT/twin_turn_muscles.toml: tracking/twin_turn.toml made
+    muscle-driven (boot 200 N·m, reserves 20 N·m, hip and lumbar 50 N·m: bench/tracking_muscles.py's
+    defaults) at ``nodes`` mesh points; the effort exponent and effort weight studies of
+    tracking/sweep.toml; plots of a few muscles' activations and the ACL force."""
+    text = (ROOT / "tracking" / "twin_turn.toml").read_text(encoding="utf-8")
+    subs = {'model = "../models/skier"': f"model = {json.dumps(str(ROOT / 'models' / 'skier'))}",
+            'output_dir = "../out/tracking/twin_turn"':
+                f"output_dir = {json.dumps(str(out / 'twin_turn_muscles'))}",
+            "nodes = 75 ": f"nodes = {int(nodes)} ",
+            "enabled = false ": "enabled = true ",
+            "# boot_Nm = 200.0 ": "boot_Nm = 200.0 ",
+            "# reserve_Nm = 20.0 ": "reserve_Nm = 20.0 ",
+            "# reserve_max_Nm = {hip = 50.0, lumbar = 50.0}": "reserve_max_Nm = {hip = 50.0, "
+                                                             "lumbar = 50.0}"}
+    for a, b in subs.items():
+        if a not in text:
+            raise SystemExit(f"tracking/twin_turn.toml has no line {a!r} to make muscle-driven")
+        text = text.replace(a, b, 1)
+    base = out / "twin_turn_muscles.toml"
+    base.write_text(text, encoding="utf-8")
+    acts = ", ".join(json.dumps(f"{m}_r_activation") for m in (
+        "vas_lat", "vas_med", "rect_fem", "semimem", "bifemlh", "med_gas", "soleus", "glut_max2"))
+    f = out / "sweep_muscles.toml"
+    f.write_text(f'task = "skimsk.tracking.turn:simulate_setup"\nbase = {json.dumps(str(base))}\n'
+                 f'output = "sweep_muscles"\n\n[set]\ntrial.dir = {json.dumps(str(twin))}\n\n'
+                 "[study.effort_exponent]\nobjective.effort_exponent = [2, 3, 5]\n\n"
+                 "[study.effort_weight]\nobjective.w2 = [2.5, 5, 10, 20, 40]\n\n"
+                 '[plots]\nsummary = ["rmsd_deg_max", "peak_acl_N", "mean_activation", '
+                 '"peak_activation", "solve_s"]\n\n'
+                 f'[plots.series.activations]\nfile = "muscles.sto"\ncolumns = [{acts}]\n'
+                 'ylabel = "activation (-)"\n\n'
+                 '[plots.series.acl]\nfile = "acl.sto"\ncolumns = ["acl_r_total_N", '
+                 '"acl_l_total_N"]\nylabel = "ACL force (N)"\n', encoding="utf-8")
+    return f
+
+
 def write_twin_sweep(out: Path, twin: Path) -> Path:
     """OUT/sweep.toml: tracking/sweep.toml with base = tracking/twin_turn.toml (absolute) and
     [set] trial.dir = the generated twin."""
@@ -168,6 +275,10 @@ def main() -> int:
     ap.add_argument("--run", action="store_true", help="with --sweep: run it first")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--scheduler", default=None)
+    ap.add_argument("--muscles", action="store_true",
+                    help="the effort studies muscle-driven (OUT/sweep_muscles; see the docstring)")
+    ap.add_argument("--muscle-nodes", type=int, default=10,
+                    help="--muscles: mesh points (default 10: ~1 min CPU a run)")
     args = ap.parse_args()
     from skimsk.tracking.sweep import load_sweep, run_sweep
     from skimsk.tracking.sweep_plots import plot_sweep
@@ -182,7 +293,9 @@ def main() -> int:
         if not (trial / "trial.toml").is_file():
             trial = generate_twin(out / "twin")
             print(f"twin generated: {trial}")
-        f, run = write_twin_sweep(out, trial), True
+        f = (write_muscle_sweep(out, trial, args.muscle_nodes) if args.muscles
+             else write_twin_sweep(out, trial))
+        run = True
     sw = load_sweep(f)
     ran = failed = 0
     if run:
@@ -193,14 +306,21 @@ def main() -> int:
     finished = sum(read_result(r) is not None for r in sw.runs)
     found = {"effort_weight": effort_weight(sw), "effort_exponent": effort_exponent(sw),
              "mesh": mesh(sw), "initial_guess": initial_guess(sw)}
+    if args.muscles:     # muscle-driven: the exponent's finding is the synergists'
+        found = {"actuation": "muscles", "effort_weight": found["effort_weight"],
+                 "synergists": synergists(sw), "excitation_spread": found["effort_exponent"],
+                 "mesh": found["mesh"]}
     print(f"sweep {f}: {len(sw.runs)} runs, {finished} finished ({ran} run now, {failed} "
           f"failed); tables in {sw.output_dir}")
     for k, v in found.items():
         print(f"{k}: {json.dumps(v)}")
-    checked = [v["holds"] for k, v in found.items() if k != "initial_guess"]
-    verdict = ("all three findings hold" if all(h is True for h in checked) else
+    keys = (("effort_weight", "synergists") if args.muscles
+            else ("effort_weight", "effort_exponent", "mesh"))
+    checked = [found[k]["holds"] for k in keys]
+    verdict = (f"all {len(keys)} findings checked hold ({', '.join(keys)})"
+               if all(h is True for h in checked) else
                "NOT all findings hold or could be checked: "
-               + ", ".join(f"{k} {v.get('holds')}" for k, v in found.items() if "holds" in v))
+               + ", ".join(f"{k} {found[k].get('holds')}" for k in keys))
     print(verdict)
     wall = time.perf_counter() - t0
 
