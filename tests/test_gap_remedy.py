@@ -133,23 +133,28 @@ def test_a_force_no_kinematics_allows_is_removed_only_beyond_the_markers_error(s
 
 
 def test_gap_report_offers_the_remedy_after_the_effects_without_changing_the_verdict(
-        hamner, tmp_path):
+        hamner, tmp_path, capsys):
+    from skimsk.cli import main
     from skimsk.gap.cli import run_setup
     p = tmp_path / "gap.toml"
     extra = ('effects = ["time_offset"]\n[attribution]\nn_boot = 20\nn_null = 10\n'
              '[consistent_kinematics]\nmax_iter = 3\n')
     p.write_text(_setup(hamner, tmp_path / "out", extra))
     warnings.simplefilter("ignore")
-    rep0, _ = run_setup(p, consistent=False, plots=False)
-    assert rep0.remedies == []
-    rep, paths = run_setup(p, plots=False)
-    assert (rep.verdict, rep.reason) == (rep0.verdict, rep0.reason)
-    doc = json.loads(paths["json"].read_text())
-    assert doc["verdict"] == rep0.verdict
+    # the command: the setup's table asks for it; --no-consistent-kinematics overrides it
+    assert main(["gap", str(p), "--no-plot", "--no-consistent-kinematics"]) == 0
+    assert "remedy" not in capsys.readouterr().out
+    doc0 = json.loads((tmp_path / "out" / "gap_report.json").read_text())
+    assert doc0["remedies"] == []
+    assert main(["gap", str(p), "--no-plot"]) == 0
+    printed = capsys.readouterr().out
+    assert "remedy (kinematics, not part of the verdict): dynamically consistent" in printed
+    doc = json.loads((tmp_path / "out" / "gap_report.json").read_text())
+    assert (doc["verdict"], doc["reason"]) == (doc0["verdict"], doc0["reason"])
     (r,) = doc["remedies"]
     assert r["name"] == "consistent_kinematics" and r["windows"] == ["c"]
     assert r["settings"]["max_iter"] == 3 and r["solver"]["iterations"] <= 3
-    md = paths["md"].read_text()
+    md = (tmp_path / "out" / "gap_report.md").read_text()
     assert md.index("## Ranking") < md.index("## Remedy about the kinematics") < md.index(
         "## Top channels")
     p.write_text(_setup(hamner, tmp_path / "out", "[consistent_kinematics]\nsigma = 1\n"))
