@@ -308,7 +308,10 @@ def main() -> int:
              "mesh": mesh(sw), "initial_guess": initial_guess(sw)}
     if args.muscles:     # muscle-driven: the exponent's finding is the synergists'
         found = {"actuation": "muscles", "effort_weight": found["effort_weight"],
-                 "synergists": synergists(sw), "excitation_spread": found["effort_exponent"],
+                 "synergists": synergists(sw),
+                 "reserve_boot_excitation_spread": dict(
+                     found["effort_exponent"], note="controls.sto of a muscle-driven run: the "
+                     "reserves' and boot's excitations, not the muscles'"),
                  "mesh": found["mesh"]}
     print(f"sweep {f}: {len(sw.runs)} runs, {finished} finished ({ran} run now, {failed} "
           f"failed); tables in {sw.output_dir}")
