@@ -3,7 +3,8 @@
 Marquardt (1963) damping scaled by the Gauss-Newton diagonal; joint limits by Bertsekas' (1982)
 projected-Newton rule (a dof at a bound whose gradient pushes outward is frozen for the step, the
 step is projected onto the box). The Gauss-Newton Hessian of all markers comes from one CRBA per
-frame on the marker-mass model (see ``kinematics``).
+frame on the marker-mass model (see ``kinematics``), or, where a C compiler is available, from
+the compiled terms of ``native`` (the same quantities, ~10x faster).
 """
 from __future__ import annotations
 
@@ -49,12 +50,22 @@ class _Problem:
         from ..model.batch import batch_model
         self.bm = batch_model(model)
         self.mjoint = np.array([mk.joints[b] for b in mk.inv], dtype=int)   # marker -> joint
+        from .native import terms
+        self.native = terms(self.bm, self.mjoint, mk.offsets_m)             # None: numpy path
 
     def evaluate(self, Q, X, W):
         """Frames Q (T, nq): cost (T,), half-gradient J'W e (T, nv), Gauss-Newton Hessian
         J'WJ (T, nv, nv), from one crba per frame on the marker-mass model (see kinematics); for
         many frames the marker positions from the batched kinematics (:mod:`skimsk.model.batch`)
-        instead of Pinocchio's per-joint placements."""
+        instead of Pinocchio's per-joint placements; all from ``native`` when it is compiled."""
+        if self.native is not None:
+            cost, g, H = self.native(Q, X, W)
+            if self.task_idx.size:
+                e = Q[:, self.task_idx] - self.task_val
+                cost += (e * e) @ self.task_w
+                g[:, self.task_idx] += self.task_w * e
+                H[:, self.task_idx, self.task_idx] += self.task_w
+            return cost, g, H
         if Q.shape[0] >= BATCH_MIN_FRAMES and self.bm.ok:
             P, J6, H = self._kinematics_batch(Q)
         else:
@@ -201,18 +212,36 @@ class _Problem:
             qn = np.clip(qn, self.lo, self.hi)
         return qn
 
+    def _evaluator1(self, x, w):
+        """q -> :meth:`evaluate1` (q, x, w), from ``native`` when it is compiled."""
+        if self.native is None:
+            return lambda q: self.evaluate1(q, x, w)
+        fr, one, ti = self.native.frame(x, w), self.native.one, self.task_idx
+        if not ti.size:
+            return lambda q: one(q, fr)
+        tv, tw = self.task_val, self.task_w
+
+        def ev(q):
+            cost, g, H = one(q, fr)
+            e = q[ti] - tv
+            g[ti] += tw * e
+            H[ti, ti] += tw
+            return cost + float((e * e) @ tw), g, H
+        return ev
+
     def solve1(self, q, x, w, max_iter):
         """Levenberg-Marquardt on one frame (less bookkeeping than ``solve``).
         Returns q, cost, iterations, converged."""
         q = np.asarray(q, float)
-        cost, g, H = self.evaluate1(q, x, w)
+        evaluate1 = self._evaluator1(x, w)
+        cost, g, H = evaluate1(q)
         lam = 1e-6
         for it in range(1, max_iter + 1):
             qn = self.step1(q, g, H, lam)
             d = qn - q if self.euclid else pin.difference(self.model, q, qn)
             if float(np.max(np.abs(d))) < self.tol:
                 return qn, cost, it, True
-            cn, gn, Hn = self.evaluate1(qn, x, w)
+            cn, gn, Hn = evaluate1(qn)
             if cn <= cost:
                 done = cost - cn <= self.ftol * max(cost, 1e-30)
                 q, cost, g, H = qn, cn, gn, Hn
