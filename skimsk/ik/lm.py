@@ -113,7 +113,8 @@ class _Problem:
         """Damped Gauss-Newton step of each frame, projected on the joint limits."""
         i = self.diag
         A = H.copy()
-        A[:, i, i] += lam[:, None] * (H[:, i, i] + 1e-9)
+        d = A.reshape(A.shape[0], -1)[:, ::A.shape[1] + 1]        # a view of the diagonals
+        d += lam[:, None] * (d + 1e-9)
         b = -g
         if self.bounded:
             frozen = ((Q <= self.lo + 1e-12) & (g > 0)) | ((Q >= self.hi - 1e-12) & (g < 0))
@@ -122,7 +123,10 @@ class _Problem:
                 A[f2] = 0.0
                 A[:, i, i] = np.where(frozen, 1.0, A[:, i, i])
                 b = np.where(frozen, 0.0, b)
-        dq = np.linalg.solve(A, b[..., None])[..., 0]
+        if self.native is not None:
+            dq = self.native.solve(A, b)
+        else:
+            dq = np.linalg.solve(A, b[..., None])[..., 0]
         if self.euclid:
             Qn = Q + dq
         else:
@@ -195,7 +199,8 @@ class _Problem:
         """:meth:`step` of one frame."""
         i = self.diag
         A = H.copy()
-        A[i, i] += lam * (H[i, i] + 1e-9)
+        d = A.reshape(-1)[::A.shape[0] + 1]                          # a view of the diagonal
+        d += lam * (d + 1e-9)
         b = -g
         if self.bounded:
             frozen = ((q <= self.lo + 1e-12) & (g > 0)) | ((q >= self.hi - 1e-12) & (g < 0))
@@ -204,9 +209,12 @@ class _Problem:
                 A[:, frozen] = 0.0
                 A[i, i] = np.where(frozen, 1.0, A[i, i])
                 b = np.where(frozen, 0.0, b)
-        lu, piv, dq, info = _gesv(A, b)          # LAPACK's LU solve, as np.linalg.solve, less overhead
-        if info != 0:
-            dq = np.linalg.solve(A, b)              # raises LinAlgError on a singular system
+        if self.native is not None:
+            dq = self.native.solve1(A, b)
+        else:
+            lu, piv, dq, info = _gesv(A, b)      # LAPACK's LU solve, as np.linalg.solve, less overhead
+            if info != 0:
+                dq = np.linalg.solve(A, b)          # raises LinAlgError on a singular system
         qn = q + dq if self.euclid else pin.integrate(self.model, q, dq)
         if self.bounded:
             qn = np.clip(qn, self.lo, self.hi)

@@ -74,6 +74,18 @@ def parameters(bm, offsets_m: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate(out))
 
 
+def dof_parents(bm) -> list[int]:
+    """For each dof the dof before it on its chain (-1 for the first dof of a chain); dofs are
+    numbered so that dof_parents[k] < k."""
+    out = []
+    for k in range(bm.nv):
+        nz = np.flatnonzero(bm.before[k])
+        out.append(int(nz.max()) if nz.size else -1)
+        if out[-1] >= k:
+            raise ValueError("dofs not in tree order")
+    return out
+
+
 def _key(struct: dict, cc: str) -> str:
     src = Path(__file__).read_bytes()
     try:
@@ -97,6 +109,24 @@ class MarkerTerms:
         fn.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 7
         fn.restype = ctypes.c_int
         self._fn = fn
+        sv = getattr(self._lib, name + "_solve")
+        sv.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 3
+        sv.restype = None
+        self._solve = sv
+
+    def solve(self, A: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """x (T, nv) with A[k] x[k] = b[k] for A (T, nv, nv) and b (T, nv) (not modified), A[k]
+        symmetric with the sparsity of a joint-space inertia matrix (``H`` of the terms, damped,
+        rows and columns of frozen dofs zeroed); a zero pivot sends the frame to
+        ``np.linalg.solve`` (which raises on a singular system)."""
+        LU = np.array(A, dtype=float, order="C")
+        x = np.array(b, dtype=float, order="C")
+        info = np.empty(LU.shape[0], dtype=np.intc)
+        self._solve(LU.shape[0], LU.ctypes.data, x.ctypes.data, info.ctypes.data)
+        if info.any():
+            bad = np.flatnonzero(info)
+            x[bad] = np.linalg.solve(A[bad], b[bad][..., None])[..., 0]
+        return x
 
     def bind(self, par: np.ndarray) -> "BoundTerms":
         par = np.ascontiguousarray(par, dtype=float)
@@ -116,6 +146,9 @@ class BoundTerms:
         self._o1 = (self._c1.ctypes.data, self._g1.ctypes.data, self._H1.ctypes.data)
         self._q1 = np.empty(nv)
         self._qa = self._q1.ctypes.data
+        self._A1, self._b1, self._i1 = np.empty((nv, nv)), np.empty(nv), np.empty(1, dtype=np.intc)
+        self._s1 = (self._A1.ctypes.data, self._b1.ctypes.data, self._i1.ctypes.data)
+        self.solve = lib.solve
 
     def __call__(self, Q, X, W):
         """cost (T,), half-gradient (T, nv), Gauss-Newton matrix (T, nv, nv) of all frames."""
@@ -137,6 +170,16 @@ class BoundTerms:
         x = np.ascontiguousarray(x, dtype=float)
         w = np.ascontiguousarray(w, dtype=float)
         return x, w, x.ctypes.data, w.ctypes.data
+
+    def solve1(self, A: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """x (nv,) with A x = b (A (nv, nv), b (nv,) not modified); a singular system goes to
+        ``np.linalg.solve``."""
+        np.copyto(self._A1, A)
+        np.copyto(self._b1, b)
+        self.lib._solve(1, *self._s1)
+        if self._i1[0]:
+            return np.linalg.solve(A, b)
+        return self._b1.copy()
 
     def one(self, q, fr):
         """cost, g (nv,), H (nv, nv) (new arrays) of one configuration q (nv,) and the frame
@@ -293,6 +336,39 @@ CASADI_SYMBOL_EXPORT int {name}_batch(long long n, const double* q, const double
   }}
   return 0;
 }}
+
+/* skimsk: A_k x = b_k for n frames (nv x nv row-major A_k and b_k overwritten, x in b_k), A_k
+   symmetric with the branch-induced sparsity of a joint-space inertia matrix (A_ij = 0 unless dof
+   i is dof j's ancestor or descendant): the L'DL factorization from the leaves to the root, no
+   fill-in (Featherstone 2008, sec. 6.5, table 6.3: "LTDL"); parent[k] is the dof before dof k on
+   its chain (-1 at the root). info[k] is j + 1 when the pivot of dof j is zero, else 0. */
+static const int {name}_parent[{nv}] = {{{parents}}};
+CASADI_SYMBOL_EXPORT void {name}_solve(long long n, double* A, double* b, int* info) {{
+  const int m = {nv};
+  const int* lam = {name}_parent;
+  long long f;
+  for (f = 0; f < n; ++f) {{
+    double* H = A + f * m * m;
+    double* y = b + f * m;
+    int i, j, k;
+    info[f] = 0;
+    for (k = m - 1; k >= 0; --k) {{
+      const double d = H[k * m + k];
+      if (d == 0.0) {{ info[f] = k + 1; break; }}
+      for (i = lam[k]; i >= 0; i = lam[i]) {{
+        const double a = H[k * m + i] / d;
+        for (j = i; j >= 0; j = lam[j]) H[i * m + j] -= a * H[k * m + j];
+        H[k * m + i] = a;
+      }}
+    }}
+    if (info[f]) continue;
+    for (k = m - 1; k >= 0; --k)                       /* y = L'^-1 b */
+      for (i = lam[k]; i >= 0; i = lam[i]) y[i] -= H[k * m + i] * y[k];
+    for (k = 0; k < m; ++k) y[k] /= H[k * m + k];       /* D^-1 */
+    for (k = 0; k < m; ++k)                             /* x = L^-1 y */
+      for (i = lam[k]; i >= 0; i = lam[i]) y[k] -= H[k * m + i] * y[i];
+  }}
+}}
 """
 
 
@@ -310,7 +386,8 @@ def _build(bm, marker_joints, so: Path, key: str, cc: str) -> None:
         M = len(marker_joints)
         with open(c_file, "a") as fh:
             fh.write(_DRIVER.format(name=key, sz_arg=fn.sz_arg(), sz_res=fn.sz_res(), sz_iw=fn.sz_iw(),
-                                    sz_w=fn.sz_w(), nv=bm.nv, nx=3 * M, M=M, nvnv=bm.nv * bm.nv))
+                                    sz_w=fn.sz_w(), nv=bm.nv, nx=3 * M, M=M, nvnv=bm.nv * bm.nv,
+                                    parents=", ".join(str(k) for k in dof_parents(bm))))
         out = Path(tmp) / f"{key}.so"
         r = subprocess.run([cc, *FLAGS, str(c_file), "-o", str(out), "-lm"], capture_output=True, text=True)
         if r.returncode != 0:
