@@ -8,7 +8,7 @@ kinematics gives each dof's world motion axis S_k; g_k = S_k . (sum over the sub
 markers' wrenches [w e; p x w e]); H_kl = S_k' Ic_l S_l with Ic_l the spatial inertia, about the
 world origin, of point masses w_m at the markers of the subtree of dof l's joint (the
 composite-rigid-body algorithm on the marker-mass model of ``kinematics``). CasADi writes it as
-straight-line C (``Function.generate``), ``gcc -O2`` compiles it with a loop over frames, and
+straight-line C (``Function.generate``), ``gcc -O1`` compiles it with a loop over frames, and
 ``ctypes`` calls it (~2 us a call instead of ~40 us through ``casadi.external``).
 
 The joint placements, unaligned axes and marker offsets are an input (``parameters``), not
@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-FLAGS = ("-O2", "-fPIC", "-shared")
+FLAGS = ("-O1", "-fPIC", "-shared")   # -O2/-O3: slower code here, and longer to compile
 _LOADED: dict[str, "MarkerTerms"] = {}      # library key -> loaded library (per process)
 _FAILED: set[str] = set()                   # keys whose build failed in this process
 
@@ -279,9 +279,8 @@ def _expression(bm, marker_joints, name: str = "terms"):
     F = [zero6 for _ in range(J)]
     mass = [0] * J
     first = [ca.SX.zeros(3, 1) for _ in range(J)]
-    second = [ca.SX.zeros(3, 3) for _ in range(J)]
+    second = [ca.SX.zeros(6, 1) for _ in range(J)]    # sum w p p': xx, xy, xz, yy, yz, zz
     cost = 0
-    I3 = ca.SX.eye(3)
     for m, j in enumerate(marker_joints):
         pm = ca.mtimes(R[j], take(3)) + p[j]
         e = pm - x[3 * m:3 * m + 3]
@@ -289,8 +288,10 @@ def _expression(bm, marker_joints, name: str = "terms"):
         cost = cost + ca.dot(f, e)
         F[j] = F[j] + ca.vertcat(f, _cross(pm, f))
         mass[j] = mass[j] + w[m]
-        first[j] = first[j] + w[m] * pm
-        second[j] = second[j] + w[m] * (ca.dot(pm, pm) * I3 - ca.mtimes(pm, pm.T))
+        wp = w[m] * pm
+        first[j] = first[j] + wp
+        second[j] = second[j] + ca.vertcat(wp[0] * pm[0], wp[0] * pm[1], wp[0] * pm[2],
+                                           wp[1] * pm[1], wp[1] * pm[2], wp[2] * pm[2])
     assert k_par == npar
     for i in range(J - 1, 1, -1):                       # subtree sums (children have larger ids)
         par_i = bm.parents[i]
@@ -303,8 +304,12 @@ def _expression(bm, marker_joints, name: str = "terms"):
     for l_ in range(nv):
         j = int(bm.dof_joint[l_])
         v, om = S[l_][:3], S[l_][3:]
-        c = first[j]
-        Fl = ca.vertcat(mass[j] * v - _cross(c, om), _cross(c, v) + ca.mtimes(second[j], om))
+        c, P2 = first[j], second[j]
+        tr = P2[0] + P2[3] + P2[5]                     # K om = (tr P2 - P2) om, K about the origin
+        Kom = ca.vertcat(tr * om[0] - (P2[0] * om[0] + P2[1] * om[1] + P2[2] * om[2]),
+                         tr * om[1] - (P2[1] * om[0] + P2[3] * om[1] + P2[4] * om[2]),
+                         tr * om[2] - (P2[2] * om[0] + P2[4] * om[1] + P2[5] * om[2]))
+        Fl = ca.vertcat(mass[j] * v - _cross(c, om), _cross(c, v) + Kom)
         for k in np.flatnonzero(bm.support[j]):
             if k > l_:
                 continue
