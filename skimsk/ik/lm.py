@@ -247,7 +247,7 @@ class _Problem:
         for it in range(1, max_iter + 1):
             qn = self.step1(q, g, H, lam)
             d = qn - q if self.euclid else pin.difference(self.model, q, qn)
-            if float(np.max(np.abs(d))) < self.tol:
+            if float(np.abs(d).max()) < self.tol:
                 return qn, cost, it, True
             cn, gn, Hn = evaluate1(qn)
             if cn <= cost:

@@ -23,6 +23,7 @@ Pinocchio and numpy.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import json
 import os
@@ -86,14 +87,20 @@ def dof_parents(bm) -> list[int]:
     return out
 
 
-def _key(struct: dict, cc: str) -> str:
-    src = Path(__file__).read_bytes()
+@functools.lru_cache(maxsize=None)
+def _static_ident() -> tuple[str, str]:
+    """(hash of this module's source, CasADi's version): what every key shares."""
     try:
         ver = metadata.version("casadi")
     except metadata.PackageNotFoundError:
         ver = "none"
-    ident = json.dumps({"structure": struct, "source": hashlib.sha256(src).hexdigest(),
-                        "casadi": ver, "cc": cc, "flags": list(FLAGS)}, sort_keys=True)
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest(), ver
+
+
+def _key(struct: dict, cc: str) -> str:
+    src, ver = _static_ident()
+    ident = json.dumps({"structure": struct, "source": src, "casadi": ver, "cc": cc,
+                        "flags": list(FLAGS)}, sort_keys=True)
     return "ik_marker_terms_" + hashlib.sha256(ident.encode()).hexdigest()[:32]
 
 
