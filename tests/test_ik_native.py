@@ -1,6 +1,6 @@
 """The compiled marker terms of skimsk.ik (skimsk/ik/native.py) against independent references:
 cost, gradient and Gauss-Newton matrix against Pinocchio's own frame Jacobians on a synthetic
-model with every joint kind the code handles; its L'DL solve against LAPACK; and whole IK runs
+model with every joint kind the code handles; its L'DL solve and damped steps against LAPACK; and whole IK runs
 against the Pinocchio + numpy evaluation it replaces (``SKIMSK_IK_NATIVE=0``: the algorithm of
 the previous implementation, unchanged) to 1e-9 rad / m on Run_5 (shared data) and on a twin
 trial. Each new model structure compiles once (a few seconds), then the disk cache serves it."""
@@ -18,6 +18,7 @@ import pytest
 from conftest import requires_shared
 from skimsk.ik import IKSettings, solve_ik, solve_ik_smooth
 from skimsk.ik import native
+from skimsk.ik.lm import _Problem
 from skimsk.model.batch import batch_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,7 +94,19 @@ def test_terms_match_pinocchio_frame_jacobians(tmp_path, monkeypatch):
     A[3, 4, 4] = 1.0
     b = rng.standard_normal((5, m.nv))
     np.testing.assert_allclose(t.solve(A, b), np.linalg.solve(A, b[..., None])[..., 0], rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(t.solve1(A[0], b[0]), np.linalg.solve(A[0], b[0]), rtol=1e-10, atol=1e-12)
+    # the damped, projected steps of lm._Problem.step against its numpy / LAPACK version
+    prob = type("P", (), {"diag": np.arange(m.nv)})()
+    lam = np.array([1e-6, 1e-3, 1.0, 1e-9, 10.0])
+    frozen = np.zeros((5, m.nv), bool)
+    frozen[1, [0, 7]] = frozen[4, 2] = True
+    ref = _Problem._dq(prob, g, H, lam, frozen)
+    dq, info = t.step(H, g, lam, frozen)
+    assert not info.any()
+    np.testing.assert_allclose(dq, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+    for k in range(5):
+        ref1 = _Problem._dq1(prob, g[k], H[k], lam[k], frozen[k] if frozen[k].any() else None)
+        np.testing.assert_allclose(t.step1(H[k], g[k], lam[k], frozen[k] if frozen[k].any() else None),
+                                   ref1, rtol=1e-9, atol=1e-12 * np.abs(ref1).max())
 
 
 @requires_cc

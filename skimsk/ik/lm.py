@@ -111,22 +111,17 @@ class _Problem:
 
     def step(self, Q, g, H, lam):
         """Damped Gauss-Newton step of each frame, projected on the joint limits."""
-        i = self.diag
-        A = H.copy()
-        d = A.reshape(A.shape[0], -1)[:, ::A.shape[1] + 1]        # a view of the diagonals
-        d += lam[:, None] * (d + 1e-9)
-        b = -g
+        frozen = None
         if self.bounded:
             frozen = ((Q <= self.lo + 1e-12) & (g > 0)) | ((Q >= self.hi - 1e-12) & (g < 0))
-            if frozen.any():
-                f2 = frozen[:, :, None] | frozen[:, None, :]
-                A[f2] = 0.0
-                A[:, i, i] = np.where(frozen, 1.0, A[:, i, i])
-                b = np.where(frozen, 0.0, b)
+            frozen = frozen if frozen.any() else None
         if self.native is not None:
-            dq = self.native.solve(A, b)
+            dq, info = self.native.step(H, g, lam, frozen)
+            if info.any():                            # a zero pivot: LAPACK (raises if singular)
+                k = np.flatnonzero(info)
+                dq[k] = self._dq(g[k], H[k], lam[k], None if frozen is None else frozen[k])
         else:
-            dq = np.linalg.solve(A, b[..., None])[..., 0]
+            dq = self._dq(g, H, lam, frozen)
         if self.euclid:
             Qn = Q + dq
         else:
@@ -134,6 +129,20 @@ class _Problem:
         if self.bounded:
             Qn = np.clip(Qn, self.lo, self.hi)
         return Qn
+
+    def _dq(self, g, H, lam, frozen):
+        """The steps of :meth:`step` with numpy / LAPACK."""
+        i = self.diag
+        A = H.copy()
+        d = A.reshape(A.shape[0], -1)[:, ::A.shape[1] + 1]        # a view of the diagonals
+        d += lam[:, None] * (d + 1e-9)
+        b = -g
+        if frozen is not None:
+            f2 = frozen[:, :, None] | frozen[:, None, :]
+            A[f2] = 0.0
+            A[:, i, i] = np.where(frozen, 1.0, A[:, i, i])
+            b = np.where(frozen, 0.0, b)
+        return np.linalg.solve(A, b[..., None])[..., 0]
 
     def _dmax(self, Q, Qn):
         if self.euclid:
@@ -197,28 +206,34 @@ class _Problem:
 
     def step1(self, q, g, H, lam: float):
         """:meth:`step` of one frame."""
+        frozen = None
+        if self.bounded:
+            frozen = ((q <= self.lo + 1e-12) & (g > 0)) | ((q >= self.hi - 1e-12) & (g < 0))
+            frozen = frozen if frozen.any() else None
+        dq = None if self.native is None else self.native.step1(H, g, lam, frozen)
+        if dq is None:
+            dq = self._dq1(g, H, lam, frozen)
+        qn = q + dq if self.euclid else pin.integrate(self.model, q, dq)
+        if self.bounded:
+            qn = np.clip(qn, self.lo, self.hi)
+        return qn
+
+    def _dq1(self, g, H, lam, frozen):
+        """The step of :meth:`step1` with LAPACK."""
         i = self.diag
         A = H.copy()
         d = A.reshape(-1)[::A.shape[0] + 1]                          # a view of the diagonal
         d += lam * (d + 1e-9)
         b = -g
-        if self.bounded:
-            frozen = ((q <= self.lo + 1e-12) & (g > 0)) | ((q >= self.hi - 1e-12) & (g < 0))
-            if frozen.any():
-                A[frozen, :] = 0.0
-                A[:, frozen] = 0.0
-                A[i, i] = np.where(frozen, 1.0, A[i, i])
-                b = np.where(frozen, 0.0, b)
-        if self.native is not None:
-            dq = self.native.solve1(A, b)
-        else:
-            lu, piv, dq, info = _gesv(A, b)      # LAPACK's LU solve, as np.linalg.solve, less overhead
-            if info != 0:
-                dq = np.linalg.solve(A, b)          # raises LinAlgError on a singular system
-        qn = q + dq if self.euclid else pin.integrate(self.model, q, dq)
-        if self.bounded:
-            qn = np.clip(qn, self.lo, self.hi)
-        return qn
+        if frozen is not None:
+            A[frozen, :] = 0.0
+            A[:, frozen] = 0.0
+            A[i, i] = np.where(frozen, 1.0, A[i, i])
+            b = np.where(frozen, 0.0, b)
+        lu, piv, dq, info = _gesv(A, b)          # LAPACK's LU solve, as np.linalg.solve, less overhead
+        if info != 0:
+            dq = np.linalg.solve(A, b)              # raises LinAlgError on a singular system
+        return dq
 
     def _evaluator1(self, x, w):
         """q -> :meth:`evaluate1` (q, x, w), from ``native`` when it is compiled."""
@@ -276,9 +291,11 @@ class _Problem:
             a = np.flatnonzero(~done)
             if a.size == 0:
                 break
-            Qn = self.step(Q[a], g[a], H[a], lam[a])
+            full = a.size == T                                  # no copies while all are active
+            Qa = Q if full else Q[a]
+            Qn = self.step(Qa, g if full else g[a], H if full else H[a], lam if full else lam[a])
             it[a] += 1
-            small = self._dmax(Q[a], Qn) < self.tol
+            small = self._dmax(Qa, Qn) < self.tol
             s = a[small]
             Q[s], done[s], conv[s] = Qn[small], True, True      # a tiny step: take it and stop
             b, Qb = a[~small], Qn[~small]

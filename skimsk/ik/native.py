@@ -120,6 +120,23 @@ class MarkerTerms:
         sv.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 3
         sv.restype = None
         self._solve = sv
+        st = getattr(self._lib, name + "_step")
+        st.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 6
+        st.restype = None
+        self._step = st
+
+    def step(self, H: np.ndarray, g: np.ndarray, lam: np.ndarray, frozen: np.ndarray | None = None):
+        """``lm._Problem.step``'s damped, projected systems of T frames solved: dq (T, nv) and
+        info (T,) (nonzero: a zero pivot, dq of that frame not computed). H (T, nv, nv), g (T, nv),
+        lam (T,), frozen (T, nv) bool or None."""
+        H = np.ascontiguousarray(H, dtype=float)
+        g = np.ascontiguousarray(g, dtype=float)
+        lam = np.ascontiguousarray(lam, dtype=float)
+        fz = None if frozen is None else np.ascontiguousarray(frozen, dtype=np.uint8)
+        dq, info = np.empty(g.shape), np.empty(g.shape[0], dtype=np.intc)
+        self._step(g.shape[0], H.ctypes.data, g.ctypes.data, lam.ctypes.data,
+                   None if fz is None else fz.ctypes.data, dq.ctypes.data, info.ctypes.data)
+        return dq, info
 
     def solve(self, A: np.ndarray, b: np.ndarray) -> np.ndarray:
         """x (T, nv) with A[k] x[k] = b[k] for A (T, nv, nv) and b (T, nv) (not modified), A[k]
@@ -155,7 +172,11 @@ class BoundTerms:
         self._qa = self._q1.ctypes.data
         self._A1, self._b1, self._i1 = np.empty((nv, nv)), np.empty(nv), np.empty(1, dtype=np.intc)
         self._s1 = (self._A1.ctypes.data, self._b1.ctypes.data, self._i1.ctypes.data)
-        self.solve = lib.solve
+        self.solve, self.step = lib.solve, lib.step
+        self._lam1, self._fz1, self._dq1 = np.empty(1), np.empty(nv, dtype=np.uint8), np.empty(nv)
+        self._st1 = (self._A1.ctypes.data, self._b1.ctypes.data, self._lam1.ctypes.data)
+        self._st1o = (self._dq1.ctypes.data, self._i1.ctypes.data)
+        self._fza = self._fz1.ctypes.data
 
     def __call__(self, Q, X, W):
         """cost (T,), half-gradient (T, nv), Gauss-Newton matrix (T, nv, nv) of all frames."""
@@ -178,15 +199,17 @@ class BoundTerms:
         w = np.ascontiguousarray(w, dtype=float)
         return x, w, x.ctypes.data, w.ctypes.data
 
-    def solve1(self, A: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """x (nv,) with A x = b (A (nv, nv), b (nv,) not modified); a singular system goes to
-        ``np.linalg.solve``."""
-        np.copyto(self._A1, A)
-        np.copyto(self._b1, b)
-        self.lib._solve(1, *self._s1)
-        if self._i1[0]:
-            return np.linalg.solve(A, b)
-        return self._b1.copy()
+    def step1(self, H: np.ndarray, g: np.ndarray, lam: float, frozen: np.ndarray | None = None):
+        """:meth:`MarkerTerms.step` of one frame: dq (nv,) (a new array), or None on a zero pivot."""
+        np.copyto(self._A1, H)
+        np.copyto(self._b1, g)
+        self._lam1[0] = lam
+        fz = None
+        if frozen is not None:
+            np.copyto(self._fz1, frozen)
+            fz = self._fza
+        self.lib._step(1, *self._st1, fz, *self._st1o)
+        return None if self._i1[0] else self._dq1.copy()
 
     def one(self, q, fr):
         """cost, g (nv,), H (nv, nv) (new arrays) of one configuration q (nv,) and the frame
@@ -355,30 +378,58 @@ CASADI_SYMBOL_EXPORT int {name}_batch(long long n, const double* q, const double
    fill-in (Featherstone 2008, sec. 6.5, table 6.3: "LTDL"); parent[k] is the dof before dof k on
    its chain (-1 at the root). info[k] is j + 1 when the pivot of dof j is zero, else 0. */
 static const int {name}_parent[{nv}] = {{{parents}}};
-CASADI_SYMBOL_EXPORT void {name}_solve(long long n, double* A, double* b, int* info) {{
+
+static int {name}_ltdl(double* H, double* y) {{
   const int m = {nv};
   const int* lam = {name}_parent;
-  long long f;
-  for (f = 0; f < n; ++f) {{
-    double* H = A + f * m * m;
-    double* y = b + f * m;
-    int i, j, k;
-    info[f] = 0;
-    for (k = m - 1; k >= 0; --k) {{
-      const double d = H[k * m + k];
-      if (d == 0.0) {{ info[f] = k + 1; break; }}
-      for (i = lam[k]; i >= 0; i = lam[i]) {{
-        const double a = H[k * m + i] / d;
-        for (j = i; j >= 0; j = lam[j]) H[i * m + j] -= a * H[k * m + j];
-        H[k * m + i] = a;
-      }}
+  int i, j, k;
+  for (k = m - 1; k >= 0; --k) {{
+    const double d = H[k * m + k];
+    if (d == 0.0) return k + 1;
+    for (i = lam[k]; i >= 0; i = lam[i]) {{
+      const double a = H[k * m + i] / d;
+      for (j = i; j >= 0; j = lam[j]) H[i * m + j] -= a * H[k * m + j];
+      H[k * m + i] = a;
     }}
-    if (info[f]) continue;
-    for (k = m - 1; k >= 0; --k)                       /* y = L'^-1 b */
-      for (i = lam[k]; i >= 0; i = lam[i]) y[i] -= H[k * m + i] * y[k];
-    for (k = 0; k < m; ++k) y[k] /= H[k * m + k];       /* D^-1 */
-    for (k = 0; k < m; ++k)                             /* x = L^-1 y */
-      for (i = lam[k]; i >= 0; i = lam[i]) y[k] -= H[k * m + i] * y[i];
+  }}
+  for (k = m - 1; k >= 0; --k)                       /* y = L'^-1 b */
+    for (i = lam[k]; i >= 0; i = lam[i]) y[i] -= H[k * m + i] * y[k];
+  for (k = 0; k < m; ++k) y[k] /= H[k * m + k];       /* D^-1 */
+  for (k = 0; k < m; ++k)                             /* x = L^-1 y */
+    for (i = lam[k]; i >= 0; i = lam[i]) y[k] -= H[k * m + i] * y[i];
+  return 0;
+}}
+
+CASADI_SYMBOL_EXPORT void {name}_solve(long long n, double* A, double* b, int* info) {{
+  long long f;
+  for (f = 0; f < n; ++f) info[f] = {name}_ltdl(A + f * {nvnv}, b + f * {nv});
+}}
+
+/* skimsk: lm._Problem.step's damped, projected Gauss-Newton system of n frames, solved:
+   (H + lam (diag H + 1e-9)) dq = -g, then the rows and columns of the frozen dofs (frozen[k] != 0,
+   frozen may be NULL) replaced by the unit ones and their right-hand side by 0. H (n, nv, nv) and
+   g (n, nv) are not modified; dq (n, nv) out; info as for _solve. */
+CASADI_SYMBOL_EXPORT void {name}_step(long long n, const double* H, const double* g, const double* lam,
+                                     const unsigned char* frozen, double* dq, int* info) {{
+  const int m = {nv};
+  double A[{nvnv}];
+  long long f;
+  int i, j;
+  for (f = 0; f < n; ++f) {{
+    const double* Hf = H + f * {nvnv};
+    double* y = dq + f * m;
+    const double l = lam[f];
+    for (i = 0; i < m * m; ++i) A[i] = Hf[i];
+    for (i = 0; i < m; ++i) {{
+      A[i * m + i] += l * (A[i * m + i] + 1e-9);
+      y[i] = -g[f * m + i];
+    }}
+    if (frozen) {{
+      const unsigned char* fr = frozen + f * m;
+      for (i = 0; i < m; ++i) if (fr[i]) for (j = 0; j < m; ++j) A[i * m + j] = A[j * m + i] = 0.0;
+      for (i = 0; i < m; ++i) if (fr[i]) {{ A[i * m + i] = 1.0; y[i] = 0.0; }}
+    }}
+    info[f] = {name}_ltdl(A, y);
   }}
 }}
 """
