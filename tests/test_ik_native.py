@@ -173,3 +173,22 @@ def test_twin_trial_same_as_the_numpy_path(monkeypatch):
     _same(a, b)
     a, b = _both(monkeypatch, lambda: solve_ik_smooth(model, kp, st))
     assert np.abs(a.motion.q - b.motion.q).max() <= 1e-9
+
+
+@requires_cc
+def test_limits_and_tasks_same_as_the_numpy_path(monkeypatch):
+    """Active joint limits (a knee pulled 15 deg past its limit: frozen dofs in the steps), a
+    coordinate task and blank marker samples, on the synthetic human of test_ik."""
+    from skimsk.types import Trajectory
+    from test_ik import gait, markers_at, mini_human
+    mh = mini_human()
+    t, Q = gait(mh, T=80)
+    k = mh.coordinates.index("knee_angle_r")
+    Q[:, k] = np.deg2rad(25.0)
+    X = markers_at(mh, Q)
+    X[10:20, 3] = np.nan
+    traj = Trajectory(tuple(mh.markers), t, X, frame="lab")
+    st = IKSettings(coordinate_tasks={"elbow_flex_r": (np.deg2rad(60.0), 0.05)})
+    a, b = _both(monkeypatch, lambda: solve_ik(mh, traj, st))
+    assert np.abs(a.motion.q[:, k] - np.deg2rad(10.0)).max() < 1e-9      # held at the limit
+    _same(a, b)
