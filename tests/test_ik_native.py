@@ -1,6 +1,6 @@
 """The compiled marker terms of skimsk.ik (skimsk/ik/native.py) against independent references:
 cost, gradient and Gauss-Newton matrix against Pinocchio's own frame Jacobians on a synthetic
-model with every joint kind the code handles; its L'DL solve and damped steps against LAPACK; and whole IK runs
+model with every joint kind the code handles; its damped, projected Gauss-Newton steps (L'DL solve) against LAPACK; and whole IK runs
 against the Pinocchio + numpy evaluation it replaces (``SKIMSK_IK_NATIVE=0``: the algorithm of
 the previous implementation, unchanged) to 1e-9 rad / m on Run_5 (shared data) and on a twin
 trial. Each new model structure compiles once (a few seconds), then the disk cache serves it."""
@@ -88,12 +88,6 @@ def test_terms_match_pinocchio_frame_jacobians(tmp_path, monkeypatch):
         np.testing.assert_allclose(H[k], H0, rtol=0, atol=1e-12 * np.abs(H0).max())
         c1, g1, H1 = t.one(Q[k], t.frame(X[k], W[k]))
         assert (c1, g1.tolist(), H1.tolist()) == (cost[k], g[k].tolist(), H[k].tolist())
-    # the L'DL solve of damped systems, with frozen dofs (zero rows/columns, unit diagonal)
-    A = H + np.eye(m.nv)[None] * 1e-3
-    A[3, 4, :] = A[3, :, 4] = 0.0
-    A[3, 4, 4] = 1.0
-    b = rng.standard_normal((5, m.nv))
-    np.testing.assert_allclose(t.solve(A, b), np.linalg.solve(A, b[..., None])[..., 0], rtol=1e-10, atol=1e-12)
     # the damped, projected steps of lm._Problem.step against its numpy / LAPACK version
     prob = type("P", (), {"diag": np.arange(m.nv)})()
     lam = np.array([1e-6, 1e-3, 1.0, 1e-9, 10.0])
@@ -118,6 +112,28 @@ def test_a_failing_compiler_falls_back_with_a_warning(tmp_path, monkeypatch):
     with pytest.warns(RuntimeWarning, match="compiling the IK marker terms failed"):
         assert native.terms(batch_model(m), joints, np.zeros((len(fids), 3))) is None
     assert not list(tmp_path.rglob("*.so"))
+
+
+@requires_cc
+def test_a_corrupt_cache_entry_is_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.setenv("SKIMSK_CACHE", str(tmp_path / "a"))
+    monkeypatch.setattr(native, "_LOADED", {})
+    m, fids = _model()
+    bm = batch_model(m)
+    joints = [int(m.frames[f].parentJoint) for f in fids]
+    offsets = np.array([m.frames[f].placement.translation for f in fids])
+    assert native.terms(bm, joints, offsets) is not None
+    (built,) = (tmp_path / "a").rglob("*.so")                 # loaded: left alone
+    so = tmp_path / "b" / built.relative_to(tmp_path / "a")
+    so.parent.mkdir(parents=True)
+    so.write_bytes(b"not a library")
+    monkeypatch.setenv("SKIMSK_CACHE", str(tmp_path / "b"))
+    monkeypatch.setattr(native, "_LOADED", {})
+    t = native.terms(bm, joints, offsets)
+    assert t is not None and so.stat().st_size > 1000
+    q = np.full(m.nq, 0.2)
+    x, w = np.zeros((len(fids), 3)), np.ones(len(fids))
+    assert t.one(q, t.frame(x, w))[0] == pytest.approx(_reference(m, fids, q, x, w)[0], rel=1e-12)
 
 
 def _both(monkeypatch, fn):

@@ -105,9 +105,8 @@ def _key(struct: dict, cc: str) -> str:
 
 
 class MarkerTerms:
-    """A loaded library: ``terms(Q, X, W)`` -> cost (T,), g (T, nv), H (T, nv, nv) for the
-    configurations Q (T, nv), targets X (T, M, 3) m and weights W (T, M), at the parameters given
-    to :meth:`bind`."""
+    """A loaded library: the terms (cost, g, H) of frames and the LM step, at the parameters
+    given to :meth:`bind`."""
 
     def __init__(self, path: Path, name: str, nv: int, M: int, npar: int):
         self.path, self.nv, self.M, self.npar = path, nv, M, npar
@@ -116,41 +115,10 @@ class MarkerTerms:
         fn.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 7
         fn.restype = ctypes.c_int
         self._fn = fn
-        sv = getattr(self._lib, name + "_solve")
-        sv.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 3
-        sv.restype = None
-        self._solve = sv
         st = getattr(self._lib, name + "_step")
         st.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * 6
         st.restype = None
         self._step = st
-
-    def step(self, H: np.ndarray, g: np.ndarray, lam: np.ndarray, frozen: np.ndarray | None = None):
-        """``lm._Problem.step``'s damped, projected systems of T frames solved: dq (T, nv) and
-        info (T,) (nonzero: a zero pivot, dq of that frame not computed). H (T, nv, nv), g (T, nv),
-        lam (T,), frozen (T, nv) bool or None."""
-        H = np.ascontiguousarray(H, dtype=float)
-        g = np.ascontiguousarray(g, dtype=float)
-        lam = np.ascontiguousarray(lam, dtype=float)
-        fz = None if frozen is None else np.ascontiguousarray(frozen, dtype=np.uint8)
-        dq, info = np.empty(g.shape), np.empty(g.shape[0], dtype=np.intc)
-        self._step(g.shape[0], H.ctypes.data, g.ctypes.data, lam.ctypes.data,
-                   None if fz is None else fz.ctypes.data, dq.ctypes.data, info.ctypes.data)
-        return dq, info
-
-    def solve(self, A: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """x (T, nv) with A[k] x[k] = b[k] for A (T, nv, nv) and b (T, nv) (not modified), A[k]
-        symmetric with the sparsity of a joint-space inertia matrix (``H`` of the terms, damped,
-        rows and columns of frozen dofs zeroed); a zero pivot sends the frame to
-        ``np.linalg.solve`` (which raises on a singular system)."""
-        LU = np.array(A, dtype=float, order="C")
-        x = np.array(b, dtype=float, order="C")
-        info = np.empty(LU.shape[0], dtype=np.intc)
-        self._solve(LU.shape[0], LU.ctypes.data, x.ctypes.data, info.ctypes.data)
-        if info.any():
-            bad = np.flatnonzero(info)
-            x[bad] = np.linalg.solve(A[bad], b[bad][..., None])[..., 0]
-        return x
 
     def bind(self, par: np.ndarray) -> "BoundTerms":
         par = np.ascontiguousarray(par, dtype=float)
@@ -160,30 +128,30 @@ class MarkerTerms:
 
 
 class BoundTerms:
-    """:class:`MarkerTerms` at one model's parameters."""
+    """:class:`MarkerTerms` at one model's parameters (with one frame's scratch buffers)."""
 
     def __init__(self, lib: MarkerTerms, par: np.ndarray):
         self.lib, self.par = lib, par
         self._fn, self._p = lib._fn, par.ctypes.data
-        nv = lib.nv
-        self._c1, self._g1, self._H1 = np.empty(1), np.empty(nv), np.empty((nv, nv))
-        self._o1 = (self._c1.ctypes.data, self._g1.ctypes.data, self._H1.ctypes.data)
-        self._q1 = np.empty(nv)
-        self._qa = self._q1.ctypes.data
-        self._A1, self._b1, self._i1 = np.empty((nv, nv)), np.empty(nv), np.empty(1, dtype=np.intc)
-        self._s1 = (self._A1.ctypes.data, self._b1.ctypes.data, self._i1.ctypes.data)
-        self.solve, self.step = lib.solve, lib.step
-        self._lam1, self._fz1, self._dq1 = np.empty(1), np.empty(nv, dtype=np.uint8), np.empty(nv)
-        self._st1 = (self._A1.ctypes.data, self._b1.ctypes.data, self._lam1.ctypes.data)
-        self._st1o = (self._dq1.ctypes.data, self._i1.ctypes.data)
-        self._fza = self._fz1.ctypes.data
+        nv = self.nv = lib.nv
+
+        def buf(*shape, dtype=float):
+            a = np.empty(shape, dtype=dtype)
+            return a, a.ctypes.data
+        (self._q1, self._qa), (self._c1, ca_), (self._g1, ga), (self._H1, Ha) = (
+            buf(nv), buf(1), buf(nv), buf(nv, nv))
+        self._o1 = (ca_, ga, Ha)
+        (self._A1, Aa), (self._b1, ba), (self._lam1, la), (self._fz1, self._fza), (self._dq1, da), \
+            (self._i1, ia) = buf(nv, nv), buf(nv), buf(1), buf(nv, dtype=np.uint8), buf(nv), buf(1, dtype=np.intc)
+        self._st1, self._st1o = (Aa, ba, la), (da, ia)
 
     def __call__(self, Q, X, W):
-        """cost (T,), half-gradient (T, nv), Gauss-Newton matrix (T, nv, nv) of all frames."""
+        """cost (T,), half-gradient (T, nv), Gauss-Newton matrix (T, nv, nv) of the
+        configurations Q (T, nv), targets X (T, M, 3) m and weights W (T, M)."""
         Q = np.ascontiguousarray(Q, dtype=float)
         X = np.ascontiguousarray(X, dtype=float)
         W = np.ascontiguousarray(W, dtype=float)
-        T, nv = Q.shape[0], self.lib.nv
+        T, nv = Q.shape[0], self.nv
         if X.shape != (T, self.lib.M, 3) or W.shape != (T, self.lib.M) or Q.shape[1] != nv:
             raise ValueError(f"shapes Q {Q.shape}, X {X.shape}, W {W.shape} do not fit "
                              f"{self.lib.M} markers, {nv} dofs")
@@ -197,10 +165,37 @@ class BoundTerms:
         """One frame's targets x (M, 3) m and weights w (M,), ready for :meth:`one`."""
         x = np.ascontiguousarray(x, dtype=float)
         w = np.ascontiguousarray(w, dtype=float)
+        if x.shape != (self.lib.M, 3) or w.shape != (self.lib.M,):
+            raise ValueError(f"shapes x {x.shape}, w {w.shape} do not fit {self.lib.M} markers")
         return x, w, x.ctypes.data, w.ctypes.data
 
+    def one(self, q, fr):
+        """cost, g (nv,), H (nv, nv) (new arrays) of one configuration q (nv,) and the frame
+        ``fr`` of :meth:`frame`."""
+        np.copyto(self._q1, q)
+        if self._fn(1, self._qa, fr[2], fr[3], self._p, *self._o1):
+            raise RuntimeError(f"{self.lib.path}: evaluation failed")
+        return float(self._c1[0]), self._g1.copy(), self._H1.copy()
+
+    def step(self, H: np.ndarray, g: np.ndarray, lam: np.ndarray, frozen: np.ndarray | None = None):
+        """``lm._Problem.step``'s damped, projected systems of T frames, solved: dq (T, nv) and
+        info (T,) (nonzero: a zero pivot, that frame's dq not computed). H (T, nv, nv), g (T, nv),
+        lam (T,), frozen (T, nv) bool or None."""
+        H = np.ascontiguousarray(H, dtype=float)
+        g = np.ascontiguousarray(g, dtype=float)
+        lam = np.ascontiguousarray(lam, dtype=float)
+        if H.shape != (g.shape[0], self.nv, self.nv) or g.shape != (lam.shape[0], self.nv):
+            raise ValueError(f"shapes H {H.shape}, g {g.shape}, lam {lam.shape} do not fit {self.nv} dofs")
+        fz = None if frozen is None else np.ascontiguousarray(frozen, dtype=np.uint8)
+        if fz is not None and fz.shape != g.shape:
+            raise ValueError(f"frozen {fz.shape} does not fit g {g.shape}")
+        dq, info = np.empty(g.shape), np.empty(g.shape[0], dtype=np.intc)
+        self.lib._step(g.shape[0], H.ctypes.data, g.ctypes.data, lam.ctypes.data,
+                       None if fz is None else fz.ctypes.data, dq.ctypes.data, info.ctypes.data)
+        return dq, info
+
     def step1(self, H: np.ndarray, g: np.ndarray, lam: float, frozen: np.ndarray | None = None):
-        """:meth:`MarkerTerms.step` of one frame: dq (nv,) (a new array), or None on a zero pivot."""
+        """:meth:`step` of one frame: dq (nv,) (a new array), or None on a zero pivot."""
         np.copyto(self._A1, H)
         np.copyto(self._b1, g)
         self._lam1[0] = lam
@@ -210,14 +205,6 @@ class BoundTerms:
             fz = self._fza
         self.lib._step(1, *self._st1, fz, *self._st1o)
         return None if self._i1[0] else self._dq1.copy()
-
-    def one(self, q, fr):
-        """cost, g (nv,), H (nv, nv) (new arrays) of one configuration q (nv,) and the frame
-        ``fr`` of :meth:`frame`."""
-        np.copyto(self._q1, q)
-        if self._fn(1, self._qa, fr[2], fr[3], self._p, *self._o1):
-            raise RuntimeError(f"{self.lib.path}: evaluation failed")
-        return float(self._c1[0]), self._g1.copy(), self._H1.copy()
 
 
 def terms(bm, marker_joints, offsets_m) -> BoundTerms | None:
@@ -238,9 +225,11 @@ def terms(bm, marker_joints, offsets_m) -> BoundTerms | None:
     if lib is None:
         so = _cache_dir() / f"{key}.so"
         try:
-            if not so.exists():
+            try:
+                lib = MarkerTerms(so, key, bm.nv, len(marker_joints), par.size)
+            except (OSError, AttributeError):        # absent (or unreadable): build it
                 _build(bm, marker_joints, so, key, shutil.which(cc))
-            lib = MarkerTerms(so, key, bm.nv, len(marker_joints), par.size)
+                lib = MarkerTerms(so, key, bm.nv, len(marker_joints), par.size)
         except (OSError, RuntimeError, AttributeError) as e:
             _FAILED.add(key)
             warnings.warn(f"compiling the IK marker terms failed, using Pinocchio + numpy (same "
@@ -400,15 +389,10 @@ static int {name}_ltdl(double* H, double* y) {{
   return 0;
 }}
 
-CASADI_SYMBOL_EXPORT void {name}_solve(long long n, double* A, double* b, int* info) {{
-  long long f;
-  for (f = 0; f < n; ++f) info[f] = {name}_ltdl(A + f * {nvnv}, b + f * {nv});
-}}
-
 /* skimsk: lm._Problem.step's damped, projected Gauss-Newton system of n frames, solved:
    (H + lam (diag H + 1e-9)) dq = -g, then the rows and columns of the frozen dofs (frozen[k] != 0,
    frozen may be NULL) replaced by the unit ones and their right-hand side by 0. H (n, nv, nv) and
-   g (n, nv) are not modified; dq (n, nv) out; info as for _solve. */
+   g (n, nv) are not modified; dq (n, nv) out; info[k] is j + 1 when the pivot of dof j is zero, else 0. */
 CASADI_SYMBOL_EXPORT void {name}_step(long long n, const double* H, const double* g, const double* lam,
                                      const unsigned char* frozen, double* dq, int* info) {{
   const int m = {nv};
