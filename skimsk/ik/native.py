@@ -9,7 +9,11 @@ markers' wrenches [w e; p x w e]); H_kl = S_k' Ic_l S_l with Ic_l the spatial in
 world origin, of point masses w_m at the markers of the subtree of dof l's joint (the
 composite-rigid-body algorithm on the marker-mass model of ``kinematics``). CasADi writes it as
 straight-line C (``Function.generate``), ``gcc -O1`` compiles it with a loop over frames, and
-``ctypes`` calls it (~2 us a call instead of ~40 us through ``casadi.external``).
+``ctypes`` calls it (~2 us a call instead of ~40 us through ``casadi.external``). The same library
+holds the Levenberg-Marquardt step of ``lm._Problem.step`` (damping, frozen dofs) solved by the
+L'DL factorization that H's branch-induced sparsity allows without fill-in (Featherstone 2008,
+sec. 6.5), in place of a dense LU per frame: the IK's results are those of the Pinocchio + numpy
+path to rounding (tests/test_ik_native.py).
 
 The joint placements, unaligned axes and marker offsets are an input (``parameters``), not
 constants of the code: one library serves every model of the same structure (joint tree, joint
@@ -36,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-FLAGS = ("-O1", "-fPIC", "-shared")   # -O2/-O3: slower code here, and longer to compile
+FLAGS = ("-O1", "-fPIC", "-shared")   # -O2/-O3 gave no faster code here, twice the compile time
 _LOADED: dict[str, "MarkerTerms"] = {}      # library key -> loaded library (per process)
 _FAILED: set[str] = set()                   # keys whose build failed in this process
 
@@ -230,7 +234,7 @@ def terms(bm, marker_joints, offsets_m) -> BoundTerms | None:
             except (OSError, AttributeError):        # absent (or unreadable): build it
                 _build(bm, marker_joints, so, key, shutil.which(cc))
                 lib = MarkerTerms(so, key, bm.nv, len(marker_joints), par.size)
-        except (OSError, RuntimeError, AttributeError) as e:
+        except (OSError, RuntimeError, AttributeError, ValueError, ImportError) as e:
             _FAILED.add(key)
             warnings.warn(f"compiling the IK marker terms failed, using Pinocchio + numpy (same "
                           f"results, slower): {e}", RuntimeWarning, stacklevel=2)
@@ -361,11 +365,12 @@ CASADI_SYMBOL_EXPORT int {name}_batch(long long n, const double* q, const double
   return 0;
 }}
 
-/* skimsk: A_k x = b_k for n frames (nv x nv row-major A_k and b_k overwritten, x in b_k), A_k
-   symmetric with the branch-induced sparsity of a joint-space inertia matrix (A_ij = 0 unless dof
-   i is dof j's ancestor or descendant): the L'DL factorization from the leaves to the root, no
-   fill-in (Featherstone 2008, sec. 6.5, table 6.3: "LTDL"); parent[k] is the dof before dof k on
-   its chain (-1 at the root). info[k] is j + 1 when the pivot of dof j is zero, else 0. */
+/* skimsk: H y = b solved in place (H nv x nv row-major, overwritten by its factors; b in y,
+   overwritten by the solution), H symmetric with the branch-induced sparsity of a joint-space
+   inertia matrix (H_ij = 0 unless dof i is dof j's ancestor or descendant): the L'DL factorization
+   from the leaves to the root, no fill-in (Featherstone 2008, sec. 6.5, table 6.3: "LTDL");
+   parent[k] is the dof before dof k on its chain (-1 at the root). Returns j + 1 when the pivot
+   of dof j is zero, else 0. */
 static const int {name}_parent[{nv}] = {{{parents}}};
 
 static int {name}_ltdl(double* H, double* y) {{
