@@ -1,9 +1,10 @@
 """The compiled marker terms of skimsk.ik (skimsk/ik/native.py) against independent references:
 cost, gradient and Gauss-Newton matrix against Pinocchio's own frame Jacobians on a synthetic
-model with every joint kind the code handles; its damped, projected Gauss-Newton steps (L'DL solve) against LAPACK; and whole IK runs
-against the Pinocchio + numpy evaluation it replaces (``SKIMSK_IK_NATIVE=0``: the algorithm of
-the previous implementation, unchanged) to 1e-9 rad / m on Run_5 (shared data) and on a twin
-trial. Each new model structure compiles once (a few seconds), then the disk cache serves it."""
+model with every joint kind the code handles; its damped, projected Gauss-Newton steps (L'DL
+solve) against LAPACK; and whole IK runs against the Pinocchio + numpy evaluation it replaces
+(``SKIMSK_IK_NATIVE=0``: the algorithm of the previous implementation, unchanged) to 1e-9 rad / m
+on Run_5 (shared data), on a twin trial, and with active limits, tasks and blank samples. Each
+new model structure compiles once (a few seconds), then the disk cache serves it."""
 from __future__ import annotations
 
 import shutil

@@ -145,8 +145,9 @@ class BoundTerms:
         (self._q1, self._qa), (self._c1, ca_), (self._g1, ga), (self._H1, Ha) = (
             buf(nv), buf(1), buf(nv), buf(nv, nv))
         self._o1 = (ca_, ga, Ha)
-        (self._A1, Aa), (self._b1, ba), (self._lam1, la), (self._fz1, self._fza), (self._dq1, da), \
-            (self._i1, ia) = buf(nv, nv), buf(nv), buf(1), buf(nv, dtype=np.uint8), buf(nv), buf(1, dtype=np.intc)
+        (self._A1, Aa), (self._b1, ba), (self._lam1, la) = buf(nv, nv), buf(nv), buf(1)
+        (self._fz1, self._fza), (self._dq1, da), (self._i1, ia) = (
+            buf(nv, dtype=np.uint8), buf(nv), buf(1, dtype=np.intc))
         self._st1, self._st1o = (Aa, ba, la), (da, ia)
 
     def __call__(self, Q, X, W):
