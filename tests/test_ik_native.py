@@ -209,3 +209,24 @@ def test_limits_and_tasks_same_as_the_numpy_path(monkeypatch):
     a, b = _both(monkeypatch, lambda: solve_ik(mh, traj, st))
     assert np.abs(a.motion.q[:, k] - np.deg2rad(10.0)).max() < 1e-9      # held at the limit
     _same(a, b)
+
+
+@requires_cc
+@requires_shared
+def test_foreign_trial_pipeline_ik_same_as_the_numpy_path(shared, monkeypatch):
+    """``skimsk gap``'s IK (smooth, on DLT-reconstructed keypoints) of foreign_trials/turn_a. Its
+    smooth IK stops where the cost's change is below the tolerance (up or down: near the optimum
+    the change is below the cost's rounding, where a compiled evaluation and numpy disagree)."""
+    from skimsk.config import load_setup
+    from skimsk.ik.setup import settings_from_setup
+    from skimsk.model import load_model
+    from skimsk.pipeline import turn as pipeline
+    from skimsk.trial import read_trial
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        kp = pipeline.reconstruct(read_trial(shared / "foreign_trials" / "turn_a"), log=[]).smoothed
+    model = load_model(ROOT / "models" / "skier", ground_up="z")
+    st = settings_from_setup(load_setup(ROOT / "ik" / "skier_twin.toml"))
+    a, b = _both(monkeypatch, lambda: solve_ik_smooth(model, kp, st))
+    assert np.abs(a.motion.q - b.motion.q).max() <= 1e-9
+    assert a.notes[-1] == b.notes[-1]                  # the same number of Gauss-Newton iterations

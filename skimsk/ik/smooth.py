@@ -95,8 +95,11 @@ def solve_ik_smooth(model, trajectory: Trajectory, settings: IKSettings | None =
         dq = spla.spsolve(A, -g).reshape(T, n)
         Qn = np.clip(Q + dq, prob.lo, prob.hi) if prob.bounded else Q + dq
         cn, gn, Hn = total(Qn)
-        if cn <= cost:
-            rel = (cost - cn) / max(cost, 1e-30)
+        rel = (cost - cn) / max(cost, 1e-30)            # relative decrease
+        # lower, or higher by less than the tolerance: converged, take the step and stop. Near the
+        # optimum the cost's change is below its rounding (v'Sv cancels to ~1e-11 relative), and
+        # a rise there must not send the damping loop wandering along the flat valley
+        if rel >= -smooth.tolerance:
             Q, cost, g, H = Qn, cn, gn, Hn
             lam = max(lam * 0.1, 1e-9)
             if rel < smooth.tolerance:
