@@ -138,14 +138,19 @@ def test_a_corrupt_cache_entry_is_rebuilt(tmp_path, monkeypatch):
 
 
 def _both(monkeypatch, fn):
-    """fn() with the compiled terms and with the Pinocchio + numpy path."""
-    out = []
+    """fn() with the compiled terms and with the Pinocchio + numpy path (checked to be so)."""
+    out, used = [], []
+    terms = native.terms
+    monkeypatch.setattr(native, "terms", lambda *a: used.append(terms(*a)) or used[-1])
     for flag in ("1", "0"):
         monkeypatch.setenv("SKIMSK_IK_NATIVE", flag)
+        used.clear()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             out.append(fn())
+        assert used and all((t is not None) == (flag == "1") for t in used)
     monkeypatch.delenv("SKIMSK_IK_NATIVE")
+    monkeypatch.setattr(native, "terms", terms)
     return out
 
 
