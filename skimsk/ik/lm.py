@@ -3,7 +3,8 @@
 Marquardt (1963) damping scaled by the Gauss-Newton diagonal; joint limits by Bertsekas' (1982)
 projected-Newton rule (a dof at a bound whose gradient pushes outward is frozen for the step, the
 step is projected onto the box). The Gauss-Newton Hessian of all markers comes from one CRBA per
-frame on the marker-mass model (see ``kinematics``).
+frame on the marker-mass model (see ``kinematics``), or, where a C compiler is available, from
+the compiled terms of ``native`` (the same quantities, ~10x faster).
 """
 from __future__ import annotations
 
@@ -49,12 +50,22 @@ class _Problem:
         from ..model.batch import batch_model
         self.bm = batch_model(model)
         self.mjoint = np.array([mk.joints[b] for b in mk.inv], dtype=int)   # marker -> joint
+        from .native import terms
+        self.native = terms(self.bm, self.mjoint, mk.offsets_m)             # None: numpy path
 
     def evaluate(self, Q, X, W):
         """Frames Q (T, nq): cost (T,), half-gradient J'W e (T, nv), Gauss-Newton Hessian
         J'WJ (T, nv, nv), from one crba per frame on the marker-mass model (see kinematics); for
         many frames the marker positions from the batched kinematics (:mod:`skimsk.model.batch`)
-        instead of Pinocchio's per-joint placements."""
+        instead of Pinocchio's per-joint placements; all from ``native`` when it is compiled."""
+        if self.native is not None:
+            cost, g, H = self.native(Q, X, W)
+            if self.task_idx.size:
+                e = Q[:, self.task_idx] - self.task_val
+                cost += (e * e) @ self.task_w
+                g[:, self.task_idx] += self.task_w * e
+                H[:, self.task_idx, self.task_idx] += self.task_w
+            return cost, g, H
         if Q.shape[0] >= BATCH_MIN_FRAMES and self.bm.ok:
             P, J6, H = self._kinematics_batch(Q)
         else:
@@ -100,18 +111,17 @@ class _Problem:
 
     def step(self, Q, g, H, lam):
         """Damped Gauss-Newton step of each frame, projected on the joint limits."""
-        i = self.diag
-        A = H.copy()
-        A[:, i, i] += lam[:, None] * (H[:, i, i] + 1e-9)
-        b = -g
+        frozen = None
         if self.bounded:
             frozen = ((Q <= self.lo + 1e-12) & (g > 0)) | ((Q >= self.hi - 1e-12) & (g < 0))
-            if frozen.any():
-                f2 = frozen[:, :, None] | frozen[:, None, :]
-                A[f2] = 0.0
-                A[:, i, i] = np.where(frozen, 1.0, A[:, i, i])
-                b = np.where(frozen, 0.0, b)
-        dq = np.linalg.solve(A, b[..., None])[..., 0]
+            frozen = frozen if frozen.any() else None
+        if self.native is not None:
+            dq, info = self.native.step(H, g, lam, frozen)
+            if info.any():                            # a zero pivot: LAPACK (raises if singular)
+                k = np.flatnonzero(info)
+                dq[k] = self._dq(g[k], H[k], lam[k], None if frozen is None else frozen[k])
+        else:
+            dq = self._dq(g, H, lam, frozen)
         if self.euclid:
             Qn = Q + dq
         else:
@@ -119,6 +129,20 @@ class _Problem:
         if self.bounded:
             Qn = np.clip(Qn, self.lo, self.hi)
         return Qn
+
+    def _dq(self, g, H, lam, frozen):
+        """The steps of :meth:`step` with numpy / LAPACK."""
+        i = self.diag
+        A = H.copy()
+        d = A.reshape(A.shape[0], -1)[:, ::A.shape[1] + 1]        # a view of the diagonals
+        d += lam[:, None] * (d + 1e-9)
+        b = -g
+        if frozen is not None:
+            f2 = frozen[:, :, None] | frozen[:, None, :]
+            A[f2] = 0.0
+            A[:, i, i] = np.where(frozen, 1.0, A[:, i, i])
+            b = np.where(frozen, 0.0, b)
+        return np.linalg.solve(A, b[..., None])[..., 0]
 
     def _dmax(self, Q, Qn):
         if self.euclid:
@@ -182,37 +206,65 @@ class _Problem:
 
     def step1(self, q, g, H, lam: float):
         """:meth:`step` of one frame."""
-        i = self.diag
-        A = H.copy()
-        A[i, i] += lam * (H[i, i] + 1e-9)
-        b = -g
+        frozen = None
         if self.bounded:
             frozen = ((q <= self.lo + 1e-12) & (g > 0)) | ((q >= self.hi - 1e-12) & (g < 0))
-            if frozen.any():
-                A[frozen, :] = 0.0
-                A[:, frozen] = 0.0
-                A[i, i] = np.where(frozen, 1.0, A[i, i])
-                b = np.where(frozen, 0.0, b)
-        lu, piv, dq, info = _gesv(A, b)          # LAPACK's LU solve, as np.linalg.solve, less overhead
-        if info != 0:
-            dq = np.linalg.solve(A, b)              # raises LinAlgError on a singular system
+            frozen = frozen if frozen.any() else None
+        dq = None if self.native is None else self.native.step1(H, g, lam, frozen)
+        if dq is None:
+            dq = self._dq1(g, H, lam, frozen)
         qn = q + dq if self.euclid else pin.integrate(self.model, q, dq)
         if self.bounded:
             qn = np.clip(qn, self.lo, self.hi)
         return qn
 
+    def _dq1(self, g, H, lam, frozen):
+        """The step of :meth:`step1` with LAPACK."""
+        i = self.diag
+        A = H.copy()
+        d = A.reshape(-1)[::A.shape[0] + 1]                          # a view of the diagonal
+        d += lam * (d + 1e-9)
+        b = -g
+        if frozen is not None:
+            A[frozen, :] = 0.0
+            A[:, frozen] = 0.0
+            A[i, i] = np.where(frozen, 1.0, A[i, i])
+            b = np.where(frozen, 0.0, b)
+        lu, piv, dq, info = _gesv(A, b)          # LAPACK's LU solve, as np.linalg.solve, less overhead
+        if info != 0:
+            dq = np.linalg.solve(A, b)              # raises LinAlgError on a singular system
+        return dq
+
+    def _evaluator1(self, x, w):
+        """q -> :meth:`evaluate1` (q, x, w), from ``native`` when it is compiled."""
+        if self.native is None:
+            return lambda q: self.evaluate1(q, x, w)
+        fr, one, ti = self.native.frame(x, w), self.native.one, self.task_idx
+        if not ti.size:
+            return lambda q: one(q, fr)
+        tv, tw = self.task_val, self.task_w
+
+        def ev(q):
+            cost, g, H = one(q, fr)
+            e = q[ti] - tv
+            g[ti] += tw * e
+            H[ti, ti] += tw
+            return cost + float((e * e) @ tw), g, H
+        return ev
+
     def solve1(self, q, x, w, max_iter):
         """Levenberg-Marquardt on one frame (less bookkeeping than ``solve``).
         Returns q, cost, iterations, converged."""
         q = np.asarray(q, float)
-        cost, g, H = self.evaluate1(q, x, w)
+        evaluate1 = self._evaluator1(x, w)
+        cost, g, H = evaluate1(q)
         lam = 1e-6
         for it in range(1, max_iter + 1):
             qn = self.step1(q, g, H, lam)
             d = qn - q if self.euclid else pin.difference(self.model, q, qn)
-            if float(np.max(np.abs(d))) < self.tol:
+            if float(np.abs(d).max()) < self.tol:
                 return qn, cost, it, True
-            cn, gn, Hn = self.evaluate1(qn, x, w)
+            cn, gn, Hn = evaluate1(qn)
             if cn <= cost:
                 done = cost - cn <= self.ftol * max(cost, 1e-30)
                 q, cost, g, H = qn, cn, gn, Hn
@@ -239,9 +291,11 @@ class _Problem:
             a = np.flatnonzero(~done)
             if a.size == 0:
                 break
-            Qn = self.step(Q[a], g[a], H[a], lam[a])
+            full = a.size == T                                  # no copies while all are active
+            Qa = Q if full else Q[a]
+            Qn = self.step(Qa, g if full else g[a], H if full else H[a], lam if full else lam[a])
             it[a] += 1
-            small = self._dmax(Q[a], Qn) < self.tol
+            small = self._dmax(Qa, Qn) < self.tol
             s = a[small]
             Q[s], done[s], conv[s] = Qn[small], True, True      # a tiny step: take it and stop
             b, Qb = a[~small], Qn[~small]
