@@ -128,7 +128,8 @@ def test_plate_gain_withheld_reports_confounding(skier):
     if top["selected"]:          # the verdict line names the group and what would separate it
         named = {g["label"] for g in rep.selected["confounded_with"]}
         assert named == {c["label"] for c in top["confounded_with"]}
-        assert "confounded: " + top["label"] in rep.reason and "separate by" in rep.reason
+        assert "cannot be separated with this trial): " + top["label"] in rep.reason
+        assert "separate by" in rep.reason and rep.selected["separate_by"]
     assert top["separate_by"]
     assert rep.verdict == "explained"
 

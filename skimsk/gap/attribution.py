@@ -78,6 +78,7 @@ class EffectFit:
     separate_by: str = ""
     kind: str = "load"
     flags: list = field(default_factory=list)      # why it is not an explanation (bound, physics)
+    separation: list = field(default_factory=list)  # near-collinear rivals: E on what each leaves
     worsened: list = field(default_factory=list)   # channels it makes worse held out, beyond noise
 
 
@@ -233,9 +234,11 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
         # per-window consistency (issue 13 item 6): an effect that exists explains the gap in
         # every held-out window; one that only fits a part of the trial (an unregistered event,
         # a gust) makes other windows worse: more than a third of the folds worse than 5 %,
-        # or one worse than 50 %, and it is no explanation
+        # or one whose residual power it more than doubles (an event fitted elsewhere makes the
+        # window without it worse by several times; an effect that exists beside a second,
+        # unmodelled one may leave one window somewhat worse), and it is no explanation
         bad = [e for e in f.fold_explained if e < -0.05]
-        if f.significant and (3 * len(bad) > len(f.fold_explained) or min(bad, default=0) < -0.5):
+        if f.significant and (3 * len(bad) > len(f.fold_explained) or min(bad, default=0) < -1.0):
             f.flags.append("explains the gap in only {} of {} held-out windows (per window: {})"
                            .format(len(f.fold_explained) - len(bad), len(f.fold_explained),
                                    ", ".join(f"{100 * e:.0f}%" for e in f.fold_explained)))
@@ -270,6 +273,82 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
                  and fits[i].cv_explained >= 0.5 * fits[sel[0]].cv_explained]
         if clean:
             sel = clean[:1]
+    # (issue 13 items 1/4) among near-collinear rivals of the first, what separates them: each
+    # one's cross-validated E on what the other leaves, against the chance level of such a
+    # remainder; a rival that explains what the first leaves while the first explains nothing
+    # of what the rival leaves is the better first; rivals that neither separates are the
+    # confounded group (named with the measurement that would separate them)
+    cond_memo = {}
+
+    def cond(i, j):
+        """CV explained of candidate i on what candidate j leaves (j fitted on all fit windows)."""
+        if (i, j) not in cond_memo:
+            R = P.resid([cands[j]], fit_all([cands[j]]))
+            cond_memo[(i, j)] = cv_score(P, [cands[i]], folds, R)[0]
+        return cond_memo[(i, j)]
+
+    def chance(R, idx):
+        """Best CV E of the candidates ``idx`` (linearized at their fits) on phase-randomized
+        surrogates of the remainder R: the chance level of explaining R."""
+        if not idx or n_null <= 0:
+            return 0.0
+        Ys = np.stack([surrogate(R, P.w, rng) for _ in range(n_null)])
+        best = []
+        for i in idx:
+            c = cands[i] if fits_linear(cands[i]) else Linearized(cands[i], fits[i].x)
+            best.append(cv_scores_linear(P, c, folds, Ys) if fits_linear(c)
+                        else [cv_score(P, [c], folds, Y)[0] for Y in Ys])
+        return float(np.max(best))
+
+    def rivals_of(i0):
+        out = {}
+        for j in np.argsort([-f.cv_explained for f in fits]):
+            g = fits[j]
+            if j == i0 or g.name == fits[i0].name or g.flags or g.cv_explained <= thr or \
+                    g.cv_explained < 0.5 * fits[i0].cv_explained or nrm[i0] == 0 or nrm[j] == 0:
+                continue
+            if abs(float(gram[i0, j]) / (nrm[i0] * nrm[j])) >= 0.9 and g.name not in out:
+                out[g.name] = int(j)
+        return list(out.values())[:4]
+
+    if sel:
+        i0 = sel[0]
+        riv = rivals_of(i0)
+        if riv:
+            thr_c = max(chance(P.resid([cands[i0]], fit_all([cands[i0]])), [i0] + riv),
+                        min_explained)
+            beats = [(cond(j, i0) - cond(i0, j), j) for j in riv
+                     if cond(j, i0) > thr_c and cond(i0, j) <= thr_c]
+            if beats:
+                new0 = max(beats)[1]
+                riv = [j for j in rivals_of(new0)]
+                i0 = new0
+                sel = [i0]
+                if riv:
+                    thr_c = max(chance(P.resid([cands[i0]], fit_all([cands[i0]])), [i0] + riv),
+                                min_explained)
+            f0 = fits[i0]
+            f0.separation = [{"label": fits[j].label, "name": fits[j].name,
+                              "r": float(gram[i0, j] / (nrm[i0] * nrm[j])),
+                              "explains_what_first_leaves": cond(j, i0),
+                              "first_explains_what_it_leaves": cond(i0, j),
+                              "chance_level": thr_c} for j in riv]
+            # the group: rivals neither one separates from the other with this trial
+            grp = {s["label"] for s in f0.separation if s["explains_what_first_leaves"] <= thr_c
+                   and s["first_explains_what_it_leaves"] <= thr_c}
+            f0.confounded_with = [c for c in f0.confounded_with
+                                  if c["label"] in grp or c["name"] == f0.name]
+            have = {c["label"] for c in f0.confounded_with}
+            f0.confounded_with += [{"label": fits[j].label, "name": fits[j].name,
+                                    "r": float(gram[i0, j] / (nrm[i0] * nrm[j])),
+                                    "cv_explained": fits[j].cv_explained}
+                                   for j in riv if fits[j].label in grp - have]
+            if f0.confounded_with:
+                f0.separate_by = "; ".join(dict.fromkeys(
+                    SEPARATE_BY.get(frozenset({f0.name, c["name"]}), DEFAULT_SEPARATE)
+                    for c in f0.confounded_with if c["name"] != f0.name))
+            else:
+                f0.separate_by = ""
     E_sel = fits[sel[0]].cv_explained if sel else 0.0
     while sel and len(sel) < max_combo and (1.0 - E_sel) * gap_rms ** 2 > (1.5 * noise_rms) ** 2:
         # screen every candidate on what the selection leaves (a second effect may explain
@@ -279,13 +358,17 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
         screen = []
         for i in range(len(fits)):
             # (a candidate's own flags come from its fit to the raw gap, where a partner of a
-            # dominant effect often sits at a bound: it is judged by its flags in the joint fit)
-            if i in sel or fits[i].name in {fits[j].name for j in sel} or any(
-                    abs(float(gram[i, j])) / max(nrm[i] * nrm[j], 1e-300) >= 0.9
-                    for j in sel):
+            # dominant effect often sits at a bound: it is judged by its flags in the joint fit;
+            # a near-collinear partner is screened too: what it explains of the remainder is
+            # what separates it from the selection)
+            if i in sel or fits[i].name in {fits[j].name for j in sel}:
                 continue
             screen.append((cv_score(P, [cands[i]], folds, R)[0], i))
-        pool = [i for E, i in sorted(screen, reverse=True)[:n_screen] if E > 0]
+        top_s = [(E, i) for E, i in sorted(screen, reverse=True)[:n_screen] if E > 0]
+        # a second effect counts only above the chance level of explaining this remainder
+        # (phase-randomized surrogates of it, the best of the screened candidates)
+        thr_add = max(chance(R, [i for _, i in top_s]), min_explained) if top_s else 1.0
+        pool = [i for E, i in top_s if E > thr_add]
         best = None
         worse_now = {w["channel"] for w in _worsened(P, stage, scs, folds, nf)}
         for i in pool:
@@ -330,7 +413,8 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
             fits[j].x, fits[j].params = x, cands[j].effect.named(x)
             lo, hi = cands[j].effect.bounds()
             fits[j].at_bound = _at_bound(cands[j].effect, x, lo, hi, np.maximum(hi - lo, 1e-12))
-            fits[j].flags = _flags(case, cands[j].effect, x, fits[j].at_bound)
+            fits[j].flags = _flags(case, cands[j].effect, x, fits[j].at_bound) + [
+                fl for fl in fits[j].flags if fl.startswith("explains the gap in only")]
         combined = EffectFit("+".join(fits[j].name for j in sel),
                              "+".join(fits[j].label for j in sel), np.concatenate(xs),
                              {fits[j].label: fits[j].params for j in sel}, cv_explained=E_sel,

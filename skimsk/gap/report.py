@@ -96,6 +96,7 @@ def _effect_rows(att, stage_name):
             fold_explained=f.fold_explained, channels=f.channels, significant=f.significant,
             at_bound=f.at_bound, flags=f.flags, worsened=f.worsened, bic=f.bic, dbic=f.dbic,
             confounded_with=f.confounded_with, separate_by=f.separate_by,
+            separation=f.separation,
             selected=f.label in att.selected))
     return out
 
@@ -226,6 +227,10 @@ def _link(stage, att) -> dict:
 UNEXPLAINED_RATIO = 3.0    # a stage's gap RMS over its noise floor that is not noise (a null trial reads < 3x)
 
 
+# remedies whose signature is fixed on all six axes by one constant (a plate's calibration, a
+# rigid mass at a body's centre of mass): one that exists makes no axis worse
+RIGID = ("plate_gain", "plate_offset", "segment_inertia")
+
 MIN_EXPLAINED_ATTR = 0.4   # a stage's selection explains at least this part of its gap above
                            # the noise floor, else the stage is unexplained (issue 13 item 6)
 
@@ -249,6 +254,13 @@ def _reject_weak(chain, info) -> None:
         elif l["stage"] == "dynamic" and np.isfinite(counted) and counted <= 0:
             why = ("its re-run leaves the residual worse, counted per axis in units of the "
                    f"axis's noise floor (shrink {100 * counted:.0f}%)")
+        elif l["stage"] == "dynamic" and (info or {}).get("worsened_axes") and all(
+                lab.split("[")[0] in RIGID for lab in l["selected"]):
+            why = ("its remedy is fixed on all six axes (a constant " + "/".join(sorted(
+                {lab.split("[")[0] for lab in l["selected"]})) + "), and its re-run makes "
+                + ", ".join(w["channel"] for w in info["worsened_axes"]) + " worse beyond "
+                "noise: the load it fits acts elsewhere or does not follow it (an event, a "
+                "body part the model lacks)")
         if why:
             l["rejected"], l["rejected_why"], l["selected"] = l["selected"], why, []
 
@@ -332,11 +344,13 @@ def _compose(case, chain, atts, stages, info):
         by = {}
         for g in groups:
             by.setdefault((g["confounded_with"], g["separate_by"]), []).append(g["label"])
-        head += "; confounded: " + "; ".join(
-            f"{a} with {', '.join(b)} (separate by {sep})" for (a, sep), b in by.items())
+        head += "; confounded (cannot be separated with this trial): " + "; ".join(
+            f"{a} or {' or '.join(b)} (separate by {sep})" for (a, sep), b in by.items())
     main = sel_links[-1]
     selected = dict(stage=origin, origin_stage=origin, label="+".join(labels), effects=labels,
                     confounded_with=groups,
+                    separate_by="; ".join(dict.fromkeys(g["separate_by"] for g in groups
+                                                        if g["separate_by"])),
                     params={k: v for l in sel_links for k, v in l["params"].items()},
                     heldout_explained=main["explained"], cv_explained=main["explained"],
                     heldout_shrink=main["heldout_shrink"], null_level=main["null_level"],
