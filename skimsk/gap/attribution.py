@@ -50,6 +50,7 @@ SEPARATE_BY = {
     frozenset({"arm_motion", "segment_inertia"}): "a static trial with the arms in a known "
                                                   "posture, or tracked arm keypoints",
 }
+SECOND_DOMINATES = 0.5     # a second effect explains more than this of what the best leaves (CV)
 DEFAULT_SEPARATE = "a manoeuvre with other accelerations, or a static calibration trial"
 
 
@@ -221,6 +222,15 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
     # a slow effect kept in phase-randomized surrogates of the raw residual would raise the
     # chance level by its own power (a constant force survives phase randomization)
     Yn = P.resid([cands[0]], [fits[0].x]) if fits and fits[0].cv_explained > 0 else P.Y
+    # ... and of a second effect that dominates that remainder (a pair: a slow second effect
+    # left in the surrogates would raise the chance level of the first by its own power); a
+    # remainder that no candidate explains for the most part (noise) is kept as it is
+    if Yn is not P.Y and len(cands) > 1:
+        e2 = [(cv_score(P, [c], folds, Yn)[0], j) for j, c in enumerate(cands)
+              if j and fits[j].name != fits[0].name and not fits[j].flags]
+        E2, j2 = max(e2, default=(0.0, 0))
+        if E2 > SECOND_DOMINATES:
+            Yn = P.resid([cands[j2]], fit_set(P, [cands[j2]], fit_fw, Yn), Yn)
     surr = [surrogate(Yn, P.w, rng) for _ in range(n_null if top else 0)]
     if surr:       # every surrogate at once for the candidates fitted by normal equations
         Ys = np.stack(surr)
