@@ -7,12 +7,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from skimsk.gap import diagnose
 from skimsk.gap.report import _reject_weak
 from skimsk.gap.synthetic import synthetic_case
-
-from conftest import ROOT
 
 
 @pytest.fixture(scope="module")

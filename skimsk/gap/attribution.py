@@ -15,16 +15,23 @@ Method (per stage; residual channels normalized to % BW, % BW·h, cm):
    signatures; the best held-out E of the top candidates over 19 such replicates is
    the chance level (p < 0.05; nonlinear candidates linearized about their fit for speed). A
    candidate counts only above it (and above ``min_explained``).
-4. Greedy combinations of up to 3 effects (forward selection): every candidate not collinear
-   with the selection (and not another variant of a selected effect) is screened by its
-   cross-validated E on the residual the selection leaves; the ``n_screen`` best are fitted
-   jointly with it, and the one that raises the cross-validated E most is added while it raises
-   E by ``min_explained`` of what the selection leaves (at least 1 % of the gap) and lowers
-   the BIC.
+   The surrogates are of what the best candidate leaves (after a second candidate that
+   explains most of that remainder, when one does: a pair's slow second effect would keep its
+   power in the surrogates).
+4. Near-collinear rivals of the first (|r| >= 0.9): each one's cross-validated E on what the
+   other leaves, against the chance level of that remainder (surrogates as in 3); a rival
+   that explains what the first leaves while the first explains nothing of what it leaves
+   takes the first place; rivals that neither separates are the confounded group.
+   Greedy combinations of up to 3 effects (forward selection): every candidate that is not
+   another variant of a selected effect is screened by its cross-validated E on the residual
+   the selection leaves, and counts only above the chance level of that remainder (the best
+   of the screened candidates on its surrogates); the ``n_screen`` best are fitted jointly
+   with it, and the one that raises the cross-validated E most is added while it raises E by
+   ``min_explained`` of what the selection leaves and lowers the BIC.
 5. Parameter CIs: moving-block bootstrap of the training frames (Kuensch 1989), percentiles.
 6. Confounding: effects whose fitted signatures have |cosine| >= 0.9 over the training frames
    and explain comparably (>= half the best) are reported as a group, with what would
-   separate them.
+   separate them (for the first selected effect: only the rivals step 4 cannot separate).
 """
 from __future__ import annotations
 
