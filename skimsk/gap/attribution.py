@@ -353,8 +353,11 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
             # the group: rivals neither one separates from the other with this trial
             grp = {s["label"] for s in f0.separation if s["explains_what_first_leaves"] <= thr_c
                    and s["first_explains_what_it_leaves"] <= thr_c}
-            f0.confounded_with = [c for c in f0.confounded_with
-                                  if c["label"] in grp or c["name"] == f0.name]
+            # an effect separated from the first leaves the group with all its instances (its
+            # best instance was tested); the others of an inseparable effect stay (another
+            # segment's mass is as near-collinear as the best one)
+            gone = {s["name"] for s in f0.separation if s["label"] not in grp}
+            f0.confounded_with = [c for c in f0.confounded_with if c["name"] not in gone]
             have = {c["label"] for c in f0.confounded_with}
             f0.confounded_with += [{"label": fits[j].label, "name": fits[j].name,
                                     "r": float(gram[i0, j] / (nrm[i0] * nrm[j])),
