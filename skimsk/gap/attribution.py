@@ -15,16 +15,23 @@ Method (per stage; residual channels normalized to % BW, % BW·h, cm):
    signatures; the best held-out E of the top candidates over 19 such replicates is
    the chance level (p < 0.05; nonlinear candidates linearized about their fit for speed). A
    candidate counts only above it (and above ``min_explained``).
-4. Greedy combinations of up to 3 effects (forward selection): every candidate not collinear
-   with the selection (and not another variant of a selected effect) is screened by its
-   cross-validated E on the residual the selection leaves; the ``n_screen`` best are fitted
-   jointly with it, and the one that raises the cross-validated E most is added while it raises
-   E by ``min_explained`` of what the selection leaves (at least 1 % of the gap) and lowers
-   the BIC.
+   The surrogates are of what the best candidate leaves (after a second candidate that
+   explains most of that remainder, when one does: a pair's slow second effect would keep its
+   power in the surrogates).
+4. Near-collinear rivals of the first (|r| >= 0.9): each one's cross-validated E on what the
+   other leaves, against the chance level of that remainder (surrogates as in 3); a rival
+   that explains what the first leaves while the first explains nothing of what it leaves
+   takes the first place; rivals that neither separates are the confounded group.
+   Greedy combinations of up to 3 effects (forward selection): every candidate that is not
+   another variant of a selected effect is screened by its cross-validated E on the residual
+   the selection leaves, and counts only above the chance level of that remainder (the best
+   of the screened candidates on its surrogates); the ``n_screen`` best are fitted jointly
+   with it, and the one that raises the cross-validated E most is added while it raises E by
+   ``min_explained`` of what the selection leaves and lowers the BIC.
 5. Parameter CIs: moving-block bootstrap of the training frames (Kuensch 1989), percentiles.
 6. Confounding: effects whose fitted signatures have |cosine| >= 0.9 over the training frames
    and explain comparably (>= half the best) are reported as a group, with what would
-   separate them.
+   separate them (for the first selected effect: only the rivals step 4 cannot separate).
 """
 from __future__ import annotations
 
@@ -50,6 +57,7 @@ SEPARATE_BY = {
     frozenset({"arm_motion", "segment_inertia"}): "a static trial with the arms in a known "
                                                   "posture, or tracked arm keypoints",
 }
+SECOND_DOMINATES = 0.5     # a second effect explains more than this of what the best leaves (CV)
 DEFAULT_SEPARATE = "a manoeuvre with other accelerations, or a static calibration trial"
 
 
@@ -78,6 +86,7 @@ class EffectFit:
     separate_by: str = ""
     kind: str = "load"
     flags: list = field(default_factory=list)      # why it is not an explanation (bound, physics)
+    separation: list = field(default_factory=list)  # near-collinear rivals: E on what each leaves
     worsened: list = field(default_factory=list)   # channels it makes worse held out, beyond noise
 
 
@@ -220,6 +229,15 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
     # a slow effect kept in phase-randomized surrogates of the raw residual would raise the
     # chance level by its own power (a constant force survives phase randomization)
     Yn = P.resid([cands[0]], [fits[0].x]) if fits and fits[0].cv_explained > 0 else P.Y
+    # ... and of a second effect that dominates that remainder (a pair: a slow second effect
+    # left in the surrogates would raise the chance level of the first by its own power); a
+    # remainder that no candidate explains for the most part (noise) is kept as it is
+    if Yn is not P.Y and len(cands) > 1:
+        e2 = [(cv_score(P, [c], folds, Yn)[0], j) for j, c in enumerate(cands)
+              if j and fits[j].name != fits[0].name and not fits[j].flags]
+        E2, j2 = max(e2, default=(0.0, 0))
+        if E2 > SECOND_DOMINATES:
+            Yn = P.resid([cands[j2]], fit_set(P, [cands[j2]], fit_fw, Yn), Yn)
     surr = [surrogate(Yn, P.w, rng) for _ in range(n_null if top else 0)]
     if surr:       # every surrogate at once for the candidates fitted by normal equations
         Ys = np.stack(surr)
@@ -233,9 +251,11 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
         # per-window consistency (issue 13 item 6): an effect that exists explains the gap in
         # every held-out window; one that only fits a part of the trial (an unregistered event,
         # a gust) makes other windows worse: more than a third of the folds worse than 5 %,
-        # or one worse than 50 %, and it is no explanation
+        # or one whose residual power it more than doubles (an event fitted elsewhere makes the
+        # window without it worse by several times; an effect that exists beside a second,
+        # unmodelled one may leave one window somewhat worse), and it is no explanation
         bad = [e for e in f.fold_explained if e < -0.05]
-        if f.significant and (3 * len(bad) > len(f.fold_explained) or min(bad, default=0) < -0.5):
+        if f.significant and (3 * len(bad) > len(f.fold_explained) or min(bad, default=0) < -1.0):
             f.flags.append("explains the gap in only {} of {} held-out windows (per window: {})"
                            .format(len(f.fold_explained) - len(bad), len(f.fold_explained),
                                    ", ".join(f"{100 * e:.0f}%" for e in f.fold_explained)))
@@ -270,6 +290,85 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
                  and fits[i].cv_explained >= 0.5 * fits[sel[0]].cv_explained]
         if clean:
             sel = clean[:1]
+    # (issue 13 items 1/4) among near-collinear rivals of the first, what separates them: each
+    # one's cross-validated E on what the other leaves, against the chance level of such a
+    # remainder; a rival that explains what the first leaves while the first explains nothing
+    # of what the rival leaves is the better first; rivals that neither separates are the
+    # confounded group (named with the measurement that would separate them)
+    cond_memo = {}
+
+    def cond(i, j):
+        """CV explained of candidate i on what candidate j leaves (j fitted on all fit windows)."""
+        if (i, j) not in cond_memo:
+            R = P.resid([cands[j]], fit_all([cands[j]]))
+            cond_memo[(i, j)] = cv_score(P, [cands[i]], folds, R)[0]
+        return cond_memo[(i, j)]
+
+    def chance(R, idx):
+        """Best CV E of the candidates ``idx`` (linearized at their fits) on phase-randomized
+        surrogates of the remainder R: the chance level of explaining R."""
+        if not idx or n_null <= 0:
+            return 0.0
+        Ys = np.stack([surrogate(R, P.w, rng) for _ in range(n_null)])
+        best = []
+        for i in idx:
+            c = cands[i] if fits_linear(cands[i]) else Linearized(cands[i], fits[i].x)
+            best.append(cv_scores_linear(P, c, folds, Ys) if fits_linear(c)
+                        else [cv_score(P, [c], folds, Y)[0] for Y in Ys])
+        return float(np.max(best))
+
+    def rivals_of(i0):
+        out = {}
+        for j in np.argsort([-f.cv_explained for f in fits]):
+            g = fits[j]
+            if j == i0 or g.name == fits[i0].name or g.flags or g.cv_explained <= thr or \
+                    g.cv_explained < 0.5 * fits[i0].cv_explained or nrm[i0] == 0 or nrm[j] == 0:
+                continue
+            if abs(float(gram[i0, j]) / (nrm[i0] * nrm[j])) >= 0.9 and g.name not in out:
+                out[g.name] = int(j)
+        return list(out.values())[:4]
+
+    if sel:
+        i0 = sel[0]
+        riv = rivals_of(i0)
+        if riv:
+            thr_c = max(chance(P.resid([cands[i0]], fit_all([cands[i0]])), [i0] + riv),
+                        min_explained)
+            beats = [(cond(j, i0) - cond(i0, j), j) for j in riv
+                     if cond(j, i0) > thr_c and cond(i0, j) <= thr_c]
+            if beats:
+                new0 = max(beats)[1]
+                riv = [j for j in rivals_of(new0)]
+                i0 = new0
+                sel = [i0]
+                if riv:
+                    thr_c = max(chance(P.resid([cands[i0]], fit_all([cands[i0]])), [i0] + riv),
+                                min_explained)
+            f0 = fits[i0]
+            f0.separation = [{"label": fits[j].label, "name": fits[j].name,
+                              "r": float(gram[i0, j] / (nrm[i0] * nrm[j])),
+                              "explains_what_first_leaves": cond(j, i0),
+                              "first_explains_what_it_leaves": cond(i0, j),
+                              "chance_level": thr_c} for j in riv]
+            # the group: rivals neither one separates from the other with this trial
+            grp = {s["label"] for s in f0.separation if s["explains_what_first_leaves"] <= thr_c
+                   and s["first_explains_what_it_leaves"] <= thr_c}
+            # an effect separated from the first leaves the group with all its instances (its
+            # best instance was tested); the others of an inseparable effect stay (another
+            # segment's mass is as near-collinear as the best one)
+            gone = {s["name"] for s in f0.separation if s["label"] not in grp}
+            f0.confounded_with = [c for c in f0.confounded_with if c["name"] not in gone]
+            have = {c["label"] for c in f0.confounded_with}
+            f0.confounded_with += [{"label": fits[j].label, "name": fits[j].name,
+                                    "r": float(gram[i0, j] / (nrm[i0] * nrm[j])),
+                                    "cv_explained": fits[j].cv_explained}
+                                   for j in riv if fits[j].label in grp - have]
+            if f0.confounded_with:
+                f0.separate_by = "; ".join(dict.fromkeys(
+                    SEPARATE_BY.get(frozenset({f0.name, c["name"]}), DEFAULT_SEPARATE)
+                    for c in f0.confounded_with if c["name"] != f0.name))
+            else:
+                f0.separate_by = ""
     E_sel = fits[sel[0]].cv_explained if sel else 0.0
     while sel and len(sel) < max_combo and (1.0 - E_sel) * gap_rms ** 2 > (1.5 * noise_rms) ** 2:
         # screen every candidate on what the selection leaves (a second effect may explain
@@ -279,13 +378,17 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
         screen = []
         for i in range(len(fits)):
             # (a candidate's own flags come from its fit to the raw gap, where a partner of a
-            # dominant effect often sits at a bound: it is judged by its flags in the joint fit)
-            if i in sel or fits[i].name in {fits[j].name for j in sel} or any(
-                    abs(float(gram[i, j])) / max(nrm[i] * nrm[j], 1e-300) >= 0.9
-                    for j in sel):
+            # dominant effect often sits at a bound: it is judged by its flags in the joint fit;
+            # a near-collinear partner is screened too: what it explains of the remainder is
+            # what separates it from the selection)
+            if i in sel or fits[i].name in {fits[j].name for j in sel}:
                 continue
             screen.append((cv_score(P, [cands[i]], folds, R)[0], i))
-        pool = [i for E, i in sorted(screen, reverse=True)[:n_screen] if E > 0]
+        top_s = [(E, i) for E, i in sorted(screen, reverse=True)[:n_screen] if E > 0]
+        # a second effect counts only above the chance level of explaining this remainder
+        # (phase-randomized surrogates of it, the best of the screened candidates)
+        thr_add = max(chance(R, [i for _, i in top_s]), min_explained) if top_s else 1.0
+        pool = [i for E, i in top_s if E > thr_add]
         best = None
         worse_now = {w["channel"] for w in _worsened(P, stage, scs, folds, nf)}
         for i in pool:
@@ -330,7 +433,8 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
             fits[j].x, fits[j].params = x, cands[j].effect.named(x)
             lo, hi = cands[j].effect.bounds()
             fits[j].at_bound = _at_bound(cands[j].effect, x, lo, hi, np.maximum(hi - lo, 1e-12))
-            fits[j].flags = _flags(case, cands[j].effect, x, fits[j].at_bound)
+            fits[j].flags = _flags(case, cands[j].effect, x, fits[j].at_bound) + [
+                fl for fl in fits[j].flags if fl.startswith("explains the gap in only")]
         combined = EffectFit("+".join(fits[j].name for j in sel),
                              "+".join(fits[j].label for j in sel), np.concatenate(xs),
                              {fits[j].label: fits[j].params for j in sel}, cv_explained=E_sel,
