@@ -237,18 +237,22 @@ def ik_fit_ratio(ik, kn) -> tuple[float, float]:
 
 def fit_person(model, ik, dlt, trial, kn, *, out_dir, step):
     """Fit the person before judging the world (issue 13 item 9): when the committed skier's
-    IK leaves the keypoints above FIT_RATIO x their noise floor, the model is scaled to the
-    skier (:func:`skimsk.pipeline.turn.scale`: segment lengths from the keypoints, the trial's
-    stated mass) and kept when its IK fits better (a model that already fits is not rescaled:
-    scale factors from noisy keypoints would only add their noise). Returns (model, ik, notes);
-    the notes report the fit."""
+    IK leaves the keypoints above FIT_RATIO x their noise floor, or the trial states a body
+    mass more than 1 % off the model's, the model is scaled to the skier
+    (:func:`skimsk.pipeline.turn.scale`: segment lengths from the keypoints, the trial's stated
+    mass) and kept when its IK fits better (a model that already fits is not rescaled: scale
+    factors from noisy keypoints would only add their noise). A model whose lengths are kept
+    still carries the stated mass (:func:`skimsk.pipeline.turn.scale_mass`): the skier's
+    weight is measured, and a body of another mass reads as a plate gain or offset. Returns
+    (model, ik, notes); the notes report the fit."""
     from ..pipeline import turn as pipeline
     rms0, ratio0 = ik_fit_ratio(ik, kn)
     notes = [f"body model fit: IK keypoint RMS {1000 * rms0:.1f} mm = {ratio0:.1f}x the "
              "keypoints' noise floor (committed skier)"]
     stated = trial.meta.skier_mass_kg
     body0 = pipeline.model_body_mass_kg(model)
-    if ratio0 > FIT_RATIO:
+    mass_off = stated is not None and abs(stated - body0) > 0.01 * body0
+    if ratio0 > FIT_RATIO or mass_off:
         scaled = step("scaling the model to the skier", pipeline.scale, model, dlt.smoothed, trial,
                       out_dir / "scaled")
         if scaled is model:
@@ -266,7 +270,14 @@ def fit_person(model, ik, dlt, trial, kn, *, out_dir, step):
                          f"floor; {'kept' if keep else 'not kept (no better)'}")
             if keep:
                 return scaled, ik1, notes
-    if stated is not None and abs(stated - body0) > 0.01 * body0:
+    if mass_off:
+        massed = step("the model's mass to the skier's", pipeline.scale_mass, model, trial,
+                      out_dir / "mass")
+        if massed is not model:
+            notes.append(f"the trial states a body mass of {stated:g} kg, the model had "
+                         f"{body0:.1f} kg: its segment masses are scaled to the stated mass "
+                         "(lengths kept)")
+            return massed, ik, notes
         notes.append(f"the trial states a body mass of {stated:g} kg, the model has {body0:.1f} "
                      "kg: a mass difference the body stage may find (segment_inertia)")
     return model, ik, notes

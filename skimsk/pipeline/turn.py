@@ -152,6 +152,32 @@ def scale(model, trajectory, trial, out_dir, *, log=None):
     return scaled
 
 
+def scale_mass(model, trial, out_dir, *, log=None):
+    """The model with its body segments' masses (and inertias) scaled uniformly to the trial's
+    stated body mass, segment lengths kept (:func:`skimsk.scale.scale_model` without length
+    factors; equipment keeps its mass): the person's weight is measured, a body of another
+    mass is no instrument error. The model itself when the trial states no mass or scaling
+    fails (logged)."""
+    from ..model import load_model
+    from ..scale import scale_model
+    from ..scale.keypoints import EQUIPMENT_PREFIXES as EQUIP
+    t0 = time.perf_counter()
+    if trial.meta.skier_mass_kg is None:
+        return model
+    try:
+        equipment = [b for b in model.bodies if b.startswith(EQUIP)]
+        out = scale_model(model, {}, Path(out_dir), body_mass_kg(model, trial),
+                          fixed_mass_bodies=equipment)
+        massed = load_model(out, ground_up=model.ground_up)
+    except Exception as e:                     # reported, the pipeline goes on with the model
+        _record(log, "scale_mass", t0, {"scaled": False},
+                [f"mass scaling failed ({type(e).__name__}: {e}); the model's mass is kept"])
+        return model
+    _record(log, "scale_mass", t0, {"scaled": True, "total_mass_kg": _r(massed.total_mass, 2)},
+            ["segment masses scaled to the stated body mass; lengths and equipment kept"])
+    return massed
+
+
 def kinematics_cutoff_hz(trajectory, default: float = CUTOFF_HZ) -> float:
     """The -3 dB cut-off (Hz) at which the keypoints were smoothed, so that the plates can be
     low-passed alike: the median over keypoints and axes of the GCV splines' half-gain
@@ -537,6 +563,6 @@ def gap(model, trial, turn_loads, out_dir=None, *, trajectory=None, keypoint_noi
     return rep
 
 
-__all__ = ["StageRecord", "TurnLoads", "generate_twin", "reconstruct", "body_mass_kg", "scale",
+__all__ = ["StageRecord", "TurnLoads", "generate_twin", "reconstruct", "body_mass_kg", "scale", "scale_mass",
            "kinematics", "kinematics_cutoff_hz", "plate_loads", "outside_side", "dynamics", "knee", "muscles",
            "group_force", "knee_pull_directions", "acl", "plane_shares", "gap_case", "gap", "GROUPS", "SIDES"]
