@@ -70,7 +70,6 @@ def test_keypoint_offset_recovered_after_a_real_ik(skier):
     """A knee keypoint displaced by 2.5 cm in the video (2 mm noise): the real (nonlinear, per
     frame) IK of the displaced keypoints spreads it over the leg; the effect, fitted on that IK's residual,
     recovers the offset within 10 % and is the kinematic stage's finding."""
-    import pinocchio as pin
     from skimsk.ik import solve_ik
     base, _ = synthetic_case(skier, duration_s=1.2, seed=5)
     off = np.array([0.015, -0.02, 0.005])
@@ -178,7 +177,6 @@ def test_arm_motion_seen_on_video_is_the_kinematic_finding(skier):
     locked: the kinematic stage names arm_motion first (not arm_posture nor a keypoint offset),
     and its remedy - the arm masses moved as the video shows, nothing fitted to the forces -
     removes most of the dynamic gap."""
-    import pinocchio as pin
     from skimsk.gap.chain import kinematic_remedy
     from skimsk.twin.arms import MOVED
     amp, freq, ph = 0.12, 1.2, 0.4
@@ -215,3 +213,40 @@ def test_arm_motion_seen_on_video_is_the_kinematic_finding(skier):
     def rms(c):
         return float(np.sqrt(np.mean((c.dynamic().normalized - r0) ** 2)))
     assert rms(cured) < 0.5 * rms(case)
+
+
+def test_a_weighed_body_keeps_its_mass(skier, tmp_path):
+    """With the body mass stated (weighed), a segment-mass finding moves mass within the body:
+    the prediction equals a re-run of ID (RNEA) with the effect applied, the total mass stays,
+    and on the model scaled uniformly to the weighed mass (skimsk.scale.scale_model, its own
+    URDF) a finding of dm on the torso gives exactly the inertias of the person it stands for:
+    the committed skier with dm added to the torso."""
+    from skimsk.gap.effects import SegmentInertiaEffect
+    from skimsk.gap.report import rerun
+    from skimsk.model import load_model
+    from skimsk.scale import scale_model
+    base, _ = synthetic_case(skier, duration_s=0.5)
+    dm = 2.5
+    kept = SegmentInertiaEffect(body="torso", keep_total=True)
+    x = np.array([dm])
+    pred = base.dynamic().values + kept.contribution(kept.prepare(base), x)
+    re, msg = rerun(base, [(kept, x)])
+    assert not msg
+    assert np.abs(pred - re).max() < 1e-6 * max(np.abs(re - base.dynamic().values).max(), 1.0)
+    pm = kept.apply(base, x, {"model": base.pin_model, "loads": (), "gravity": None})["model"]
+    assert abs(sum(I.mass for I in pm.inertias) - base.mass_kg) < 1e-9
+    # the person: the committed skier with dm more on the torso (total M + dm)
+    person = SegmentInertiaEffect(body="torso", keep_total=False).apply(
+        base, x, {"model": base.pin_model, "loads": (), "gravity": None})["model"]
+    equip = [b for b in skier.bodies if b.startswith(("boot_", "ski_", "plate_"))]
+    from skimsk.gap.effects_body import _body_parts
+    M = _body_parts(base)[1]
+    scaled = load_model(scale_model(skier, {}, tmp_path / "s", M + dm, fixed_mass_bodies=equip))
+    sc = GapCase(scaled, base.time_s, base.q, base.v, base.a, loads=base.loads,
+                 windows=base.windows, mass_stated=True)
+    found = SegmentInertiaEffect(body="torso").apply(
+        sc, x, {"model": sc.pin_model, "loads": (), "gravity": None})["model"]
+    for j in range(1, pm.njoints):
+        assert np.allclose(found.inertias[j].toDynamicParameters(),
+                           person.inertias[j].toDynamicParameters(), atol=1e-9), \
+            person.names[j]

@@ -23,6 +23,42 @@ def _shifted(I: pin.Inertia, dm: float, dc) -> pin.Inertia:
     return pin.Inertia(m + dm, I.lever + np.asarray(dc, float), I.inertia * s)
 
 
+EQUIPMENT = ("boot_", "ski_", "plate_")     # equipment links: known masses, never the body's
+
+
+def _body_parts(case):
+    """[(joint id, dynamic parameters (10,) in the joint frame)] of the person's bodies (no
+    equipment), and their total mass (kg). Cached on the case."""
+    if "body_parts" not in case._cache:
+        parts, M = [], 0.0
+        for f in case.base_pin_model.frames:
+            if f.type != pin.FrameType.BODY or f.name.startswith(EQUIPMENT):
+                continue
+            try:
+                j, X, I = body_inertia(case, f.name)
+            except InputError:
+                continue
+            if I.mass > 0:
+                parts.append((j, X.act(I).toDynamicParameters()))
+                M += I.mass
+        case._cache["body_parts"] = (parts, M)
+    return case._cache["body_parts"]
+
+
+def _whole_body_per_kg(case) -> np.ndarray:
+    """(T, 6) dynamic channels of the person's whole body (no equipment) scaled by 1 kg /
+    its mass: the contribution of taking 1 kg from every body segment in proportion to its mass
+    (COMs kept, inertias scaled with the mass)."""
+    if "body_per_kg" not in case._cache:
+        parts, M = _body_parts(case)
+        D = root_regressor_map(case)
+        W = np.zeros(D.shape[:2])
+        for j, pi in parts:
+            W += D[:, :, 10 * (j - 1):10 * j] @ pi
+        case._cache["body_per_kg"] = W / max(M, 1e-9)
+    return case._cache["body_per_kg"]
+
+
 @register_effect
 class SegmentInertiaEffect(Effect):
     """A segment's mass (dmass_kg, bounds ±``max_rel`` of its mass), the added mass at the
@@ -32,15 +68,25 @@ class SegmentInertiaEffect(Effect):
     default: in a turn every segment accelerates nearly alike, so what tells segments apart is
     the lever arm of the added mass about the body's COM (the moment channels); a free COM
     offset lets one segment's mass stand in for another's (a thigh +1.5 kg with its COM moved
-    up 8 cm reads like a torso +1.5 kg)."""
+    up 8 cm reads like a torso +1.5 kg).
+
+    When the model carries the trial's stated (weighed) body mass (``case.mass_stated``;
+    ``keep_total`` overrides) the total is measured: the mass added to the segment is taken
+    from the whole body in proportion to its segments' masses (equipment excluded), so the
+    finding moves mass within the body (a different mass distribution: its signature is the
+    COM shift's moment, not a weight) and is not confounded with a plate gain. On a model
+    scaled uniformly to the stated mass this is exact for a person whose one segment is
+    dmass_kg off the generic distribution."""
 
     name = "segment_inertia"
     kind = "body"
 
     def __init__(self, bodies=None, min_mass_frac: float = 0.02, max_rel: float = 0.5,
-                 max_com_m: float = 0.1, body: str | None = None, com: bool = False):
+                 max_com_m: float = 0.1, body: str | None = None, com: bool = False,
+                 keep_total: bool | None = None):
         self.bodies, self.min_mass_frac = bodies, min_mass_frac
         self.max_rel, self.max_com_m, self.body, self.com = max_rel, max_com_m, body, com
+        self.keep_total = keep_total
         self.label_suffix = body or ""
         self.params = self._params(1.0)
 
@@ -48,6 +94,10 @@ class SegmentInertiaEffect(Effect):
         p = (Param("dmass_kg", 1, -self.max_rel * mass_kg, self.max_rel * mass_kg, "kg"),)
         return p + ((Param("dcom_m", 3, -self.max_com_m, self.max_com_m, "m"),)
                     if self.com else ())
+
+    def _neutral(self, case) -> bool:
+        return bool(getattr(case, "mass_stated", False) if self.keep_total is None
+                    else self.keep_total)
 
     def instances(self, case):
         pm = case.base_pin_model
@@ -66,13 +116,19 @@ class SegmentInertiaEffect(Effect):
             if I.mass <= 0 or (self.bodies is None and I.mass < self.min_mass_frac * case.mass_kg):
                 continue
             e = SegmentInertiaEffect(max_rel=self.max_rel, max_com_m=self.max_com_m, body=b,
-                                     com=self.com)
+                                     com=self.com, keep_total=self.keep_total)
             e.params = e._params(I.mass)
             out.append(e)
         return out
 
     def descriptors(self):
         return {"body": self.body}
+
+    def named(self, x):
+        out = super().named(x)
+        if getattr(self, "_neutral_seen", False):
+            out["mass_kept"] = True      # taken from the whole body: the weighed total is kept
+        return out
 
     def _joint_delta(self, case, x):
         j, X, I = body_inertia(case, self.body)
@@ -86,17 +142,19 @@ class SegmentInertiaEffect(Effect):
             raise NotApplicable("segment_inertia: expand with instances(case) first")
         j, _, _ = body_inertia(case, self.body)
         D = root_regressor_map(case)[:, :, 10 * (j - 1):10 * j]
-        return case, D
+        self._neutral_seen = self._neutral(case)
+        return case, D, (_whole_body_per_kg(case) if self._neutral_seen else None)
 
     def contribution(self, prep, x):
-        case, D = prep
+        case, D, W = prep
         _, dpi = self._joint_delta(case, x)
-        return D @ dpi
+        c = D @ dpi
+        return c if W is None else c - float(x[0]) * W
 
     def jacobian(self, prep, x):
         """(P, T, C) d contribution / dx: the regressor map times the (cheap, 10 x 4) derivative
         of the dynamic parameters by central differences."""
-        case, D = prep
+        case, D, W = prep
         x = np.asarray(x, float)
         h = np.array([1e-4, 1e-6, 1e-6, 1e-6])[:x.size]
         J = np.empty((10, x.size))
@@ -105,12 +163,20 @@ class SegmentInertiaEffect(Effect):
             xp[i] += h[i]
             xm[i] -= h[i]
             J[:, i] = (self._joint_delta(case, xp)[1] - self._joint_delta(case, xm)[1]) / (2 * h[i])
-        return np.einsum("tcj,jp->ptc", D, J)
+        out = np.einsum("tcj,jp->ptc", D, J)
+        if W is not None:
+            out[0] -= W
+        return out
 
     def apply(self, case, x, state):
         j, dpi = self._joint_delta(case, x)
         pm = pin.Model(getattr(state["model"], "pin_model", state["model"]))
         pm.inertias[j] = pin.Inertia.FromDynamicParameters(pm.inertias[j].toDynamicParameters() + dpi)
+        if self._neutral(case):
+            parts, M = _body_parts(case)
+            for jj, pi in parts:           # the whole body gives up the added mass in proportion
+                pm.inertias[jj] = pin.Inertia.FromDynamicParameters(
+                    pm.inertias[jj].toDynamicParameters() - float(x[0]) / M * pi)
         return {**state, "model": pm}
 
 

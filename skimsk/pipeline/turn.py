@@ -490,6 +490,7 @@ def gap_case(model, trial, turn_loads, trajectory=None, edge_s: float | None = N
     ik_w, ik_default = ik_weights()
     kw = dict(windows=tuple(windows), markers=markers, height_m=trial.meta.skier_height_m,
               site_surveyed=True,           # a trial folder is in the surveyed course frame
+              mass_stated=_carries_stated_mass(model, trial),
               ik_weights=None if markers is None else {n: ik_w.get(n, ik_default)
                                                        for n in markers.names},
               air_density_kgpm3=turn_loads.drag.rho_kgpm3,
@@ -514,6 +515,15 @@ def gap_case(model, trial, turn_loads, trajectory=None, edge_s: float | None = N
         plate = kw.get("dynamic_noise_floor")
         kw["dynamic_noise_floor"] = kin if plate is None else np.hypot(plate, kin)
     return GapCase(id_model, m.time_s, m.q, m.v, m.a, loads=tuple(turn_loads.plates), **kw)
+
+
+def _carries_stated_mass(model, trial, rel: float = 0.01) -> bool:
+    """Does the model carry the trial's stated body mass (within ``rel``)? Then the body's
+    total mass is measured, and a segment-mass finding moves mass within the body."""
+    m = trial.meta.skier_mass_kg
+    if m is None or getattr(model, "urdf_path", None) is None:
+        return False
+    return abs(model_body_mass_kg(model) - float(m)) <= rel * float(m)
 
 
 def ik_weights(setup=None) -> tuple[dict, float]:
