@@ -243,7 +243,7 @@ def test_a_weighed_body_keeps_its_mass(skier, tmp_path):
     M = _body_parts(base)[1]
     scaled = load_model(scale_model(skier, {}, tmp_path / "s", M + dm, fixed_mass_bodies=equip))
     sc = GapCase(scaled, base.time_s, base.q, base.v, base.a, loads=base.loads,
-                 windows=base.windows, mass_stated=True)
+                 windows=base.windows, stated_mass_kg=M + dm)
     found = SegmentInertiaEffect(body="torso").apply(
         sc, x, {"model": sc.pin_model, "loads": (), "gravity": None})["model"]
     for j in range(1, pm.njoints):

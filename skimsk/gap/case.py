@@ -77,7 +77,7 @@ class GapCase:
     dynamic_noise_floor: np.ndarray | None = None   # (6,) SI white noise of the dynamic channels
     kinematic_noise_floor: np.ndarray | None = None  # (3 K,) m: the smoothed keypoints' noise
     site_surveyed: bool = False      # the frame's vertical is surveyed (a trial folder's is)
-    mass_stated: bool = False        # the model carries the trial's stated (weighed) body mass
+    stated_mass_kg: float | None = None   # the person's weighed body mass (no equipment), kg
     ik_weights: dict | None = None   # keypoint -> IK weight (None: every keypoint 1)
     _cache: dict = field(default_factory=dict, repr=False)
 

@@ -241,10 +241,10 @@ def fit_person(model, ik, dlt, trial, kn, *, out_dir, step):
     mass more than 1 % off the model's, the model is scaled to the skier
     (:func:`skimsk.pipeline.turn.scale`: segment lengths from the keypoints, the trial's stated
     mass) and kept when its IK fits better (a model that already fits is not rescaled: scale
-    factors from noisy keypoints would only add their noise). A model whose lengths are kept
-    still carries the stated mass (:func:`skimsk.pipeline.turn.scale_mass`): the skier's
-    weight is measured, and a body of another mass reads as a plate gain or offset. Returns
-    (model, ik, notes); the notes report the fit."""
+    factors from noisy keypoints would only add their noise). A model that keeps its lengths
+    keeps its mass: the case states the weighed mass (``GapCase.stated_mass_kg``) and the body
+    stage places the difference (``segment_inertia``, ``body_mass``) before the loads are judged.
+    Returns (model, ik, notes); the notes report the fit."""
     from ..pipeline import turn as pipeline
     rms0, ratio0 = ik_fit_ratio(ik, kn)
     notes = [f"body model fit: IK keypoint RMS {1000 * rms0:.1f} mm = {ratio0:.1f}x the "
@@ -271,15 +271,9 @@ def fit_person(model, ik, dlt, trial, kn, *, out_dir, step):
             if keep:
                 return scaled, ik1, notes
     if mass_off:
-        massed = step("the model's mass to the skier's", pipeline.scale_mass, model, trial,
-                      out_dir / "mass")
-        if massed is not model:
-            notes.append(f"the trial states a body mass of {stated:g} kg, the model had "
-                         f"{body0:.1f} kg: its segment masses are scaled to the stated mass "
-                         "(lengths kept)")
-            return massed, ik, notes
         notes.append(f"the trial states a body mass of {stated:g} kg, the model has {body0:.1f} "
-                     "kg: a mass difference the body stage may find (segment_inertia)")
+                     "kg: the body stage places the difference (segment_inertia, body_mass) "
+                     "before the loads")
     return model, ik, notes
 
 

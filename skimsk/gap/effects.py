@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from .effect_base import (REGISTRY, Effect, NotApplicable, Param, body_inertia, make_effects,  # noqa: F401
                           register_effect, root_regressor_map, urdf_inertials)
-from .effects_body import (ArmMotionEffect, ArmPostureEffect, ArmSwingEffect, KeypointOffsetEffect,
-                           SegmentInertiaEffect)
+from .effects_body import (ArmMotionEffect, ArmPostureEffect, ArmSwingEffect, BodyMassEffect,
+                           KeypointOffsetEffect, SegmentInertiaEffect)
 from .effects_loads import (AirDragEffect, FilterMismatchEffect, GravityTiltEffect,
                             InnerSkiShareEffect, LiftEffect, PlateGainEffect, PlateOffsetEffect,
                             SnowFrictionEffect, TimeOffsetEffect)
@@ -17,4 +17,5 @@ __all__ = ["Effect", "Param", "NotApplicable", "REGISTRY", "register_effect", "m
            "AirDragEffect", "FilterMismatchEffect", "GravityTiltEffect", "InnerSkiShareEffect",
            "LiftEffect", "PlateGainEffect", "PlateOffsetEffect", "SnowFrictionEffect",
            "TimeOffsetEffect", "ArmMotionEffect", "ArmPostureEffect", "ArmSwingEffect", "KeypointOffsetEffect", "SegmentInertiaEffect",
+           "BodyMassEffect",
            "root_regressor_map", "body_inertia", "urdf_inertials"]

@@ -59,6 +59,22 @@ def _whole_body_per_kg(case) -> np.ndarray:
     return case._cache["body_per_kg"]
 
 
+MASS_REL = 0.01      # a stated body mass this close to the model's is the model's
+
+
+def mass_difference_kg(case) -> float | None:
+    """The trial's stated (weighed) body mass minus the model's person (no equipment), kg; None
+    when the case states no mass."""
+    m = getattr(case, "stated_mass_kg", None)
+    return None if m is None else float(m) - _body_parts(case)[1]
+
+
+def mass_differs(case) -> bool:
+    """Does the trial state a body mass more than MASS_REL off the model's?"""
+    d = mass_difference_kg(case)
+    return d is not None and abs(d) > MASS_REL * _body_parts(case)[1]
+
+
 @register_effect
 class SegmentInertiaEffect(Effect):
     """A segment's mass (dmass_kg, bounds ±``max_rel`` of its mass), the added mass at the
@@ -70,13 +86,16 @@ class SegmentInertiaEffect(Effect):
     offset lets one segment's mass stand in for another's (a thigh +1.5 kg with its COM moved
     up 8 cm reads like a torso +1.5 kg).
 
-    When the model carries the trial's stated (weighed) body mass (``case.mass_stated``;
-    ``keep_total`` overrides) the total is measured: the mass added to the segment is taken
-    from the whole body in proportion to its segments' masses (equipment excluded), so the
-    finding moves mass within the body (a different mass distribution: its signature is the
-    COM shift's moment, not a weight) and is not confounded with a plate gain. On a model
-    scaled uniformly to the stated mass this is exact for a person whose one segment is
-    dmass_kg off the generic distribution."""
+    When the model carries the trial's stated (weighed) body mass (``case.stated_mass_kg``
+    within MASS_REL; ``keep_total`` overrides) the total is measured: the mass added to the
+    segment is taken from the whole body in proportion to its segments' masses (equipment
+    excluded), so the finding moves mass within the body (a different mass distribution: its
+    signature is the COM shift's moment, not a weight) and is not confounded with a plate gain.
+    On a model scaled uniformly to the stated mass this is exact for a person whose one segment
+    is dmass_kg off the generic distribution. When the stated mass differs from the model's by
+    D, the search reaches 1.5 |D| on every segment (the weighed difference has to go somewhere;
+    :class:`BodyMassEffect` spreads it over the whole body); a segment left with less than 30 %
+    of its mass is no explanation."""
 
     name = "segment_inertia"
     kind = "body"
@@ -90,14 +109,24 @@ class SegmentInertiaEffect(Effect):
         self.label_suffix = body or ""
         self.params = self._params(1.0)
 
-    def _params(self, mass_kg):
-        p = (Param("dmass_kg", 1, -self.max_rel * mass_kg, self.max_rel * mass_kg, "kg"),)
+    def _params(self, mass_kg, own_kg=None):
+        lo = -self.max_rel * mass_kg if own_kg is None else max(-self.max_rel * mass_kg,
+                                                                -0.9 * own_kg)
+        p = (Param("dmass_kg", 1, lo, self.max_rel * mass_kg, "kg"),)
         return p + ((Param("dcom_m", 3, -self.max_com_m, self.max_com_m, "m"),)
                     if self.com else ())
 
     def _neutral(self, case) -> bool:
-        return bool(getattr(case, "mass_stated", False) if self.keep_total is None
-                    else self.keep_total)
+        if self.keep_total is not None:
+            return bool(self.keep_total)
+        return mass_difference_kg(case) is not None and not mass_differs(case)
+
+    def implausible(self, case, x):
+        _, _, I = body_inertia(case, self.body)
+        if I.mass + float(x[0]) < 0.3 * I.mass:
+            return [f"{self.body} left with {I.mass + float(x[0]):.2f} kg of its {I.mass:.2f} kg "
+                    "(less than 30 %)"]
+        return []
 
     def instances(self, case):
         pm = case.base_pin_model
@@ -106,6 +135,7 @@ class SegmentInertiaEffect(Effect):
         else:
             names = [f.name for f in pm.frames if f.type == pin.FrameType.BODY]
         out = []
+        d = mass_difference_kg(case) if mass_differs(case) else None
         for b in names:
             try:
                 j, X, I = body_inertia(case, b)
@@ -117,7 +147,8 @@ class SegmentInertiaEffect(Effect):
                 continue
             e = SegmentInertiaEffect(max_rel=self.max_rel, max_com_m=self.max_com_m, body=b,
                                      com=self.com, keep_total=self.keep_total)
-            e.params = e._params(I.mass)
+            e.params = e._params(I.mass) if d is None else e._params(
+                max(I.mass, 1.5 * abs(d) / self.max_rel), I.mass)
             out.append(e)
         return out
 
@@ -132,7 +163,9 @@ class SegmentInertiaEffect(Effect):
 
     def _joint_delta(self, case, x):
         j, X, I = body_inertia(case, self.body)
-        dc = np.asarray(x[1:4], float) if len(x) > 1 else np.zeros(3)
+        if len(x) == 1:          # COM kept: every dynamic parameter scales with the mass
+            return j, float(x[0]) / I.mass * X.act(I).toDynamicParameters()
+        dc = np.asarray(x[1:4], float)
         new = X.act(_shifted(I, float(x[0]), dc)).toDynamicParameters()
         old = X.act(I).toDynamicParameters()
         return j, new - old
@@ -177,6 +210,49 @@ class SegmentInertiaEffect(Effect):
             for jj, pi in parts:           # the whole body gives up the added mass in proportion
                 pm.inertias[jj] = pin.Inertia.FromDynamicParameters(
                     pm.inertias[jj].toDynamicParameters() - float(x[0]) / M * pi)
+        return {**state, "model": pm}
+
+
+@register_effect
+class BodyMassEffect(Effect):
+    """The person's whole mass off the model's, every segment in proportion (COMs kept,
+    inertias scaled with the mass; equipment kept): dmass_kg. A candidate only when the trial
+    states a body mass more than MASS_REL off the model's (:func:`mass_differs`): the weighed
+    difference is a finding about the body model (the committed skier's mass), which the body
+    stage places before the loads are judged, searched within 1.5 x the stated difference (and
+    at least 10 % of the body). Linear in dmass_kg."""
+
+    name = "body_mass"
+    kind = "body"
+    params = (Param("dmass_kg", 1, -1.0, 1.0, "kg"),)
+
+    def instances(self, case):
+        if not mass_differs(case):
+            return []
+        e = BodyMassEffect()
+        span = max(1.5 * abs(mass_difference_kg(case)), 0.1 * _body_parts(case)[1])
+        e.params = (Param("dmass_kg", 1, -span, span, "kg"),)
+        e._d = float(mass_difference_kg(case))
+        return [e]
+
+    def prepare(self, case):
+        return case, _whole_body_per_kg(case)[None]
+
+    def basis(self, prep):
+        return prep[1]
+
+    def contribution(self, prep, x):
+        return float(x[0]) * prep[1][0]
+
+    def named(self, x):
+        return {**super().named(x), "stated_difference_kg": getattr(self, "_d", None)}
+
+    def apply(self, case, x, state):
+        parts, M = _body_parts(case)
+        pm = pin.Model(getattr(state["model"], "pin_model", state["model"]))
+        for j, pi in parts:
+            pm.inertias[j] = pin.Inertia.FromDynamicParameters(
+                pm.inertias[j].toDynamicParameters() + float(x[0]) / M * pi)
         return {**state, "model": pm}
 
 

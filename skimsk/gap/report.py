@@ -139,11 +139,16 @@ def diagnose(case, effects=None, *, train=None, test=None, **kw) -> GapReport:
         chain.append(link)
         fitq = fit_quality(cur)
     if cur.dynamic() is not None:
+        from .effects_body import mass_difference_kg, mass_differs
         body_first = fitq is not None and fitq["ratio"] > BODY_MISMATCH_RATIO
         if body_first:
             notes.append(f"the body model does not fit the person: keypoint residual after IK "
                          f"{100 * fitq['keypoint_rms_m']:.2f} cm RMS = {fitq['ratio']:.1f}x its "
                          "noise floor; body effects diagnosed before the loads")
+        if mass_differs(cur):            # the weighed mass is another than the model's
+            notes.append(f"the trial's stated body mass is {mass_difference_kg(cur):+.2f} kg off "
+                         "the model's: body effects diagnosed before the loads")
+            body_first = True
             st, c0 = cur.dynamic(), cur
             att, gnotes = noise_gated(c0, st, attribute(c0, st, effects, train=train, test=test,
                                                         kinds=("body",), **kw), effects,

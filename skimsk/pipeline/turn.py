@@ -152,32 +152,6 @@ def scale(model, trajectory, trial, out_dir, *, log=None):
     return scaled
 
 
-def scale_mass(model, trial, out_dir, *, log=None):
-    """The model with its body segments' masses (and inertias) scaled uniformly to the trial's
-    stated body mass, segment lengths kept (:func:`skimsk.scale.scale_model` without length
-    factors; equipment keeps its mass): the person's weight is measured, a body of another
-    mass is no instrument error. The model itself when the trial states no mass or scaling
-    fails (logged)."""
-    from ..model import load_model
-    from ..scale import scale_model
-    from ..scale.keypoints import EQUIPMENT_PREFIXES as EQUIP
-    t0 = time.perf_counter()
-    if trial.meta.skier_mass_kg is None:
-        return model
-    try:
-        equipment = [b for b in model.bodies if b.startswith(EQUIP)]
-        out = scale_model(model, {}, Path(out_dir), body_mass_kg(model, trial),
-                          fixed_mass_bodies=equipment)
-        massed = load_model(out, ground_up=model.ground_up)
-    except Exception as e:                     # reported, the pipeline goes on with the model
-        _record(log, "scale_mass", t0, {"scaled": False},
-                [f"mass scaling failed ({type(e).__name__}: {e}); the model's mass is kept"])
-        return model
-    _record(log, "scale_mass", t0, {"scaled": True, "total_mass_kg": _r(massed.total_mass, 2)},
-            ["segment masses scaled to the stated body mass; lengths and equipment kept"])
-    return massed
-
-
 def kinematics_cutoff_hz(trajectory, default: float = CUTOFF_HZ) -> float:
     """The -3 dB cut-off (Hz) at which the keypoints were smoothed, so that the plates can be
     low-passed alike: the median over keypoints and axes of the GCV splines' half-gain
@@ -490,7 +464,7 @@ def gap_case(model, trial, turn_loads, trajectory=None, edge_s: float | None = N
     ik_w, ik_default = ik_weights()
     kw = dict(windows=tuple(windows), markers=markers, height_m=trial.meta.skier_height_m,
               site_surveyed=True,           # a trial folder is in the surveyed course frame
-              mass_stated=_carries_stated_mass(model, trial),
+              stated_mass_kg=trial.meta.skier_mass_kg,   # weighed: the body stage places it
               ik_weights=None if markers is None else {n: ik_w.get(n, ik_default)
                                                        for n in markers.names},
               air_density_kgpm3=turn_loads.drag.rho_kgpm3,
@@ -515,15 +489,6 @@ def gap_case(model, trial, turn_loads, trajectory=None, edge_s: float | None = N
         plate = kw.get("dynamic_noise_floor")
         kw["dynamic_noise_floor"] = kin if plate is None else np.hypot(plate, kin)
     return GapCase(id_model, m.time_s, m.q, m.v, m.a, loads=tuple(turn_loads.plates), **kw)
-
-
-def _carries_stated_mass(model, trial, rel: float = 0.01) -> bool:
-    """Does the model carry the trial's stated body mass (within ``rel``)? Then the body's
-    total mass is measured, and a segment-mass finding moves mass within the body."""
-    m = trial.meta.skier_mass_kg
-    if m is None or getattr(model, "urdf_path", None) is None:
-        return False
-    return abs(model_body_mass_kg(model) - float(m)) <= rel * float(m)
 
 
 def ik_weights(setup=None) -> tuple[dict, float]:
@@ -573,6 +538,6 @@ def gap(model, trial, turn_loads, out_dir=None, *, trajectory=None, keypoint_noi
     return rep
 
 
-__all__ = ["StageRecord", "TurnLoads", "generate_twin", "reconstruct", "body_mass_kg", "scale", "scale_mass",
+__all__ = ["StageRecord", "TurnLoads", "generate_twin", "reconstruct", "body_mass_kg", "scale",
            "kinematics", "kinematics_cutoff_hz", "plate_loads", "outside_side", "dynamics", "knee", "muscles",
            "group_force", "knee_pull_directions", "acl", "plane_shares", "gap_case", "gap", "GROUPS", "SIDES"]
