@@ -250,3 +250,26 @@ def test_a_weighed_body_keeps_its_mass(skier, tmp_path):
         assert np.allclose(found.inertias[j].toDynamicParameters(),
                            person.inertias[j].toDynamicParameters(), atol=1e-9), \
             person.names[j]
+
+
+def test_a_weighed_mass_off_the_model_is_a_body_candidate(skier):
+    """A trial weighing the person 3 kg more than the model: ``body_mass`` is a candidate (and
+    only then), its prediction equals a re-run of ID (RNEA) with every segment scaled, and the
+    segment masses are searched beyond the difference."""
+    from dataclasses import replace as _r
+    from skimsk.gap.effects import BodyMassEffect, SegmentInertiaEffect
+    from skimsk.gap.effects_body import _body_parts
+    from skimsk.gap.report import rerun
+    base, _ = synthetic_case(skier, duration_s=0.5)
+    M = _body_parts(base)[1]
+    assert not BodyMassEffect().instances(_r(base, stated_mass_kg=M, _cache={}))
+    case = _r(base, stated_mass_kg=M + 3.0, _cache={})
+    (eff,) = BodyMassEffect().instances(case)
+    assert eff.bounds()[1][0] >= 4.5
+    x = np.array([3.0])
+    re, msg = rerun(case, [(eff, x)])
+    assert not msg
+    pred = case.dynamic().values + eff.contribution(eff.prepare(case), x)
+    assert np.abs(pred - re).max() < 1e-6 * np.abs(re - case.dynamic().values).max()
+    pelvis = next(e for e in SegmentInertiaEffect().instances(case) if e.body == "pelvis")
+    assert pelvis.bounds()[1][0] >= 4.5 and not pelvis._neutral(case)

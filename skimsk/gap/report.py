@@ -149,6 +149,10 @@ def diagnose(case, effects=None, *, train=None, test=None, **kw) -> GapReport:
             notes.append(f"the trial's stated body mass is {mass_difference_kg(cur):+.2f} kg off "
                          "the model's: body effects diagnosed before the loads")
             body_first = True
+        elif getattr(cur, "stated_mass_kg", None) is not None and not body_first:
+            notes.append("the model carries the trial's stated body mass: its distribution "
+                         "(body effects) is diagnosed before the loads")
+            body_first = True
             st, c0 = cur.dynamic(), cur
             att, gnotes = noise_gated(c0, st, attribute(c0, st, effects, train=train, test=test,
                                                         kinds=("body",), **kw), effects,
