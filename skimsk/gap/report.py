@@ -153,6 +153,7 @@ def diagnose(case, effects=None, *, train=None, test=None, **kw) -> GapReport:
             notes.append("the model carries the trial's stated body mass: its distribution "
                          "(body effects) is diagnosed before the loads")
             body_first = True
+        if body_first:
             st, c0 = cur.dynamic(), cur
             att, gnotes = noise_gated(c0, st, attribute(c0, st, effects, train=train, test=test,
                                                         kinds=("body",), **kw), effects,
