@@ -70,6 +70,7 @@ def test_keypoint_offset_recovered_after_a_real_ik(skier):
     """A knee keypoint displaced by 2.5 cm in the video (2 mm noise): the real (nonlinear, per
     frame) IK of the displaced keypoints spreads it over the leg; the effect, fitted on that IK's residual,
     recovers the offset within 10 % and is the kinematic stage's finding."""
+    import pinocchio as pin
     from skimsk.ik import solve_ik
     base, _ = synthetic_case(skier, duration_s=1.2, seed=5)
     off = np.array([0.015, -0.02, 0.005])
@@ -177,6 +178,7 @@ def test_arm_motion_seen_on_video_is_the_kinematic_finding(skier):
     locked: the kinematic stage names arm_motion first (not arm_posture nor a keypoint offset),
     and its remedy - the arm masses moved as the video shows, nothing fitted to the forces -
     removes most of the dynamic gap."""
+    import pinocchio as pin
     from skimsk.gap.chain import kinematic_remedy
     from skimsk.twin.arms import MOVED
     amp, freq, ph = 0.12, 1.2, 0.4
@@ -257,6 +259,7 @@ def test_a_weighed_mass_off_the_model_is_a_body_candidate(skier):
     only then), its prediction equals a re-run of ID (RNEA) with every segment scaled, and the
     segment masses are searched beyond the difference."""
     from dataclasses import replace as _r
+
     from skimsk.gap.effects import BodyMassEffect, SegmentInertiaEffect
     from skimsk.gap.effects_body import _body_parts
     from skimsk.gap.report import rerun

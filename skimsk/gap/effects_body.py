@@ -124,8 +124,8 @@ class SegmentInertiaEffect(Effect):
     def implausible(self, case, x):
         _, _, I = body_inertia(case, self.body)
         if I.mass + float(x[0]) < 0.3 * I.mass:
-            return [f"{self.body} left with {I.mass + float(x[0]):.2f} kg of its {I.mass:.2f} kg "
-                    "(less than 30 %)"]
+            return [(f"{self.body} left with {I.mass + float(x[0]):.2f} kg of its {I.mass:.2f} "
+                     "kg (less than 30 %)")]
         return []
 
     def instances(self, case):
