@@ -215,3 +215,64 @@ def test_arm_motion_seen_on_video_is_the_kinematic_finding(skier):
     def rms(c):
         return float(np.sqrt(np.mean((c.dynamic().normalized - r0) ** 2)))
     assert rms(cured) < 0.5 * rms(case)
+
+
+def test_a_weighed_body_keeps_its_mass(skier, tmp_path):
+    """With the body mass stated (weighed), a segment-mass finding moves mass within the body:
+    the prediction equals a re-run of ID (RNEA) with the effect applied, the total mass stays,
+    and on the model scaled uniformly to the weighed mass (skimsk.scale.scale_model, its own
+    URDF) a finding of dm on the torso gives exactly the inertias of the person it stands for:
+    the committed skier with dm added to the torso."""
+    from skimsk.gap.effects import SegmentInertiaEffect
+    from skimsk.gap.report import rerun
+    from skimsk.model import load_model
+    from skimsk.scale import scale_model
+    base, _ = synthetic_case(skier, duration_s=0.5)
+    dm = 2.5
+    kept = SegmentInertiaEffect(body="torso", keep_total=True)
+    x = np.array([dm])
+    pred = base.dynamic().values + kept.contribution(kept.prepare(base), x)
+    re, msg = rerun(base, [(kept, x)])
+    assert not msg
+    assert np.abs(pred - re).max() < 1e-6 * max(np.abs(re - base.dynamic().values).max(), 1.0)
+    pm = kept.apply(base, x, {"model": base.pin_model, "loads": (), "gravity": None})["model"]
+    assert abs(sum(I.mass for I in pm.inertias) - base.mass_kg) < 1e-9
+    # the person: the committed skier with dm more on the torso (total M + dm)
+    person = SegmentInertiaEffect(body="torso", keep_total=False).apply(
+        base, x, {"model": base.pin_model, "loads": (), "gravity": None})["model"]
+    equip = [b for b in skier.bodies if b.startswith(("boot_", "ski_", "plate_"))]
+    from skimsk.gap.effects_body import _body_parts
+    M = _body_parts(base)[1]
+    scaled = load_model(scale_model(skier, {}, tmp_path / "s", M + dm, fixed_mass_bodies=equip))
+    sc = GapCase(scaled, base.time_s, base.q, base.v, base.a, loads=base.loads,
+                 windows=base.windows, stated_mass_kg=M + dm)
+    found = SegmentInertiaEffect(body="torso").apply(
+        sc, x, {"model": sc.pin_model, "loads": (), "gravity": None})["model"]
+    for j in range(1, pm.njoints):
+        assert np.allclose(found.inertias[j].toDynamicParameters(),
+                           person.inertias[j].toDynamicParameters(), atol=1e-9), \
+            person.names[j]
+
+
+def test_a_weighed_mass_off_the_model_is_a_body_candidate(skier):
+    """A trial weighing the person 3 kg more than the model: ``body_mass`` is a candidate (and
+    only then), its prediction equals a re-run of ID (RNEA) with every segment scaled, and the
+    segment masses are searched beyond the difference."""
+    from dataclasses import replace as _r
+
+    from skimsk.gap.effects import BodyMassEffect, SegmentInertiaEffect
+    from skimsk.gap.effects_body import _body_parts
+    from skimsk.gap.report import rerun
+    base, _ = synthetic_case(skier, duration_s=0.5)
+    M = _body_parts(base)[1]
+    assert not BodyMassEffect().instances(_r(base, stated_mass_kg=M, _cache={}))
+    case = _r(base, stated_mass_kg=M + 3.0, _cache={})
+    (eff,) = BodyMassEffect().instances(case)
+    assert eff.bounds()[1][0] >= 4.5
+    x = np.array([3.0])
+    re, msg = rerun(case, [(eff, x)])
+    assert not msg
+    pred = case.dynamic().values + eff.contribution(eff.prepare(case), x)
+    assert np.abs(pred - re).max() < 1e-6 * np.abs(re - case.dynamic().values).max()
+    pelvis = next(e for e in SegmentInertiaEffect().instances(case) if e.body == "pelvis")
+    assert pelvis.bounds()[1][0] >= 4.5 and not pelvis._neutral(case)

@@ -255,18 +255,22 @@ def ik_fit_ratio(ik, kn) -> tuple[float, float]:
 
 def fit_person(model, ik, dlt, trial, kn, *, out_dir, step):
     """Fit the person before judging the world (issue 13 item 9): when the committed skier's
-    IK leaves the keypoints above FIT_RATIO x their noise floor, the model is scaled to the
-    skier (:func:`skimsk.pipeline.turn.scale`: segment lengths from the keypoints, the trial's
-    stated mass) and kept when its IK fits better (a model that already fits is not rescaled:
-    scale factors from noisy keypoints would only add their noise). Returns (model, ik, notes);
-    the notes report the fit."""
+    IK leaves the keypoints above FIT_RATIO x their noise floor, or the trial states a body
+    mass more than 1 % off the model's, the model is scaled to the skier
+    (:func:`skimsk.pipeline.turn.scale`: segment lengths from the keypoints, the trial's stated
+    mass) and kept when its IK fits better (a model that already fits is not rescaled: scale
+    factors from noisy keypoints would only add their noise). A model that keeps its lengths
+    keeps its mass: the case states the weighed mass (``GapCase.stated_mass_kg``) and the body
+    stage places the difference (``segment_inertia``, ``body_mass``) before the loads are judged.
+    Returns (model, ik, notes); the notes report the fit."""
     from ..pipeline import turn as pipeline
     rms0, ratio0 = ik_fit_ratio(ik, kn)
     notes = [f"body model fit: IK keypoint RMS {1000 * rms0:.1f} mm = {ratio0:.1f}x the "
              "keypoints' noise floor (committed skier)"]
     stated = trial.meta.skier_mass_kg
     body0 = pipeline.model_body_mass_kg(model)
-    if ratio0 > FIT_RATIO:
+    mass_off = stated is not None and abs(stated - body0) > 0.01 * body0
+    if ratio0 > FIT_RATIO or mass_off:
         scaled = step("scaling the model to the skier", pipeline.scale, model, dlt.smoothed, trial,
                       out_dir / "scaled")
         if scaled is model:
@@ -284,9 +288,10 @@ def fit_person(model, ik, dlt, trial, kn, *, out_dir, step):
                          f"floor; {'kept' if keep else 'not kept (no better)'}")
             if keep:
                 return scaled, ik1, notes
-    if stated is not None and abs(stated - body0) > 0.01 * body0:
+    if mass_off:
         notes.append(f"the trial states a body mass of {stated:g} kg, the model has {body0:.1f} "
-                     "kg: a mass difference the body stage may find (segment_inertia)")
+                     "kg: the body stage places the difference (segment_inertia, body_mass) "
+                     "before the loads")
     return model, ik, notes
 
 

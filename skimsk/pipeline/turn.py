@@ -464,6 +464,7 @@ def gap_case(model, trial, turn_loads, trajectory=None, edge_s: float | None = N
     ik_w, ik_default = ik_weights()
     kw = dict(windows=tuple(windows), markers=markers, height_m=trial.meta.skier_height_m,
               site_surveyed=True,           # a trial folder is in the surveyed course frame
+              stated_mass_kg=trial.meta.skier_mass_kg,   # weighed: the body stage places it
               ik_weights=None if markers is None else {n: ik_w.get(n, ik_default)
                                                        for n in markers.names},
               air_density_kgpm3=turn_loads.drag.rho_kgpm3,
