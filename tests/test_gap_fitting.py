@@ -46,3 +46,40 @@ def test_batched_null_scores_equal_one_score_per_surrogate(problem):
         np.testing.assert_allclose(cv_scores_linear(P, cl, folds, Ys), ref, rtol=0, atol=1e-12)
         tried += 1
     assert tried >= 3
+
+
+@pytest.mark.parametrize("axis", ["linear", "log"])
+def test_grid_refinement_closed_form_matches_bounded_scalar_search(axis):
+    """The grid effects' refinement (an SS quadratic on each grid segment, minimized in closed
+    form) finds the minimizer that scipy's bounded Brent search finds on each segment of the
+    same objective (the contribution evaluated by the effects' own interpolation)."""
+    from scipy.optimize import minimize_scalar
+    from skimsk.gap.effects_loads import _interp_rows
+    from skimsk.gap.fitting import _grid_refine
+    rng = np.random.default_rng(5)
+    grid = np.geomspace(2.0, 30.0, 9) if axis == "log" else np.linspace(-0.05, 0.05, 11)
+    u = np.log(grid) if axis == "log" else grid
+    T, C = 60, 4
+    tab = rng.normal(size=(grid.size, T, C))
+    scale = np.array([1.0, 2.0, 0.5, 3.0])
+    sw = np.sqrt(rng.random((T, C)) * (rng.random((T, C)) > 0.2))
+    for trial in range(12):
+        # a residual minimized between two grid rows (or at a row, or at the ends)
+        g0 = rng.uniform(u[0] - 0.2 * (u[1] - u[0]), u[-1])
+        Y = -scale * _interp_rows(u, tab, g0) + 0.3 * rng.normal(size=(T, C))
+        ss = lambda g: float(np.sum((sw * (Y + scale * _interp_rows(      # noqa: E731
+            u, tab, np.log(g) if axis == "log" else g))) ** 2))
+        vals = np.array([ss(g) for g in grid])
+        j = int(np.argmin(vals))
+        a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+        ref, fref = grid[j], vals[j]
+        for lo, hi in ((a, grid[j]), (grid[j], b)):     # each segment: one quadratic's minimum
+            if hi > lo:
+                r = minimize_scalar(ss, bounds=(lo, hi), method="bounded",
+                                    options={"xatol": 1e-10 * (hi - lo)})
+                if r.fun < fref:
+                    ref, fref = r.x, r.fun
+        x = _grid_refine(grid, axis, tab, sw, Y, scale, vals, j)
+        assert a <= x <= b
+        assert ss(x) <= ss(ref) * (1 + 1e-12) + 1e-12
+        assert abs(x - ref) <= 1e-6 * (b - a)

@@ -77,6 +77,9 @@ class Effect:
     kind: ClassVar[str] = "load"
     params: tuple[Param, ...] = ()
     grid: np.ndarray | None = None      # (G,) values of a 1-parameter effect fitted by search
+    # "linear" / "log": the contribution is interpolated linearly between the rows of
+    # ``grid_table`` in x / in log x, so that the fit refines the grid optimum in closed form
+    grid_axis: ClassVar[str | None] = None
 
     label_suffix: str = ""
 

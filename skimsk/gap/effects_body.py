@@ -436,8 +436,15 @@ def ik_residual_map(case) -> np.ndarray:
     and some on every other keypoint of the bodies IK moved."""
     if "ikP" not in case._cache:
         J, A = ik_maps(case)
-        case._cache["ikP"] = np.eye(J.shape[1])[None] - np.einsum("tij,tjk->tik", J, A)
+        case._cache["ikP"] = np.eye(J.shape[1])[None] - J @ A      # batched matmul (BLAS)
     return case._cache["ikP"]
+
+
+def _offset_basis(P, R):
+    """(3, T, C) residual of a unit body-frame offset per axis: -P_t R_t (P (T, C, 3) the
+    keypoint's columns of :func:`ik_residual_map`, R (T, 3, 3) its body's rotation); a batched
+    matmul, = einsum("tcj,tji->itc", -P, R)."""
+    return np.ascontiguousarray((-(P @ R)).transpose(2, 0, 1))
 
 
 @register_effect
@@ -470,7 +477,7 @@ class KeypointOffsetEffect(Effect):
         k = names.index(self.keypoint)
         R, _ = case.marker_poses()
         P = ik_residual_map(case)[:, :, 3 * k:3 * k + 3]          # (T, C, 3)
-        return k, R[:, k], 3 * len(names), np.einsum("tcj,tji->itc", -P, R[:, k])
+        return k, R[:, k], 3 * len(names), _offset_basis(P, R[:, k])
 
     def contribution(self, prep, x):
         return np.einsum("i,itc->tc", np.asarray(x, float), prep[3])
@@ -517,8 +524,7 @@ class ArmPostureEffect(Effect):
         R, _ = case.marker_poses()
         ks = [names.index(k) for k in self.keypoints]
         P = ik_residual_map(case)
-        B = np.concatenate([np.einsum("tcj,tji->itc", -P[:, :, 3 * k:3 * k + 3], R[:, k])
-                            for k in ks])
+        B = np.concatenate([_offset_basis(P[:, :, 3 * k:3 * k + 3], R[:, k]) for k in ks])
         return ks, R[:, ks], 3 * len(names), B
 
     def basis(self, prep):

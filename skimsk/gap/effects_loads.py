@@ -705,6 +705,8 @@ class FilterMismatchEffect(Effect):
         residual + the applied loads (Newton-Euler of the whole body from the kinematics)."""
         return case.dynamic().values + case.wrench_channels(case.load_wrenches())
 
+    grid_axis = "log"     # the contribution is interpolated linearly in log(cutoff_hz)
+
     def contribution(self, prep, x):
         return _interp_rows(np.log(self.grid), prep, math.log(float(x[0])))
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares, minimize_scalar
 
 
 @dataclass(frozen=True)
@@ -108,8 +107,12 @@ def _fit_one(P, c, Y, fw, x0=None):
         j = int(np.argmin(vals))
         if not getattr(e, "refine", True):
             return np.array([e.grid[j]])
+        axis = getattr(e, "grid_axis", None)
+        if tab is not None and axis in ("linear", "log"):
+            return np.array([_grid_refine(e.grid, axis, tab, sw, Y, P.scale, vals, j)])
         a, b = e.grid[max(j - 1, 0)], e.grid[min(j + 1, e.grid.size - 1)]
         if b > a:
+            from scipy.optimize import minimize_scalar
             r = minimize_scalar(lambda g: float(np.sum((sw * (Y + P.scale * c.delta([g]))) ** 2)),
                                 bounds=(a, b), method="bounded", options={"xatol": 1e-6 * (b - a)})
             best = r.x if r.fun <= vals[j] else e.grid[j]
@@ -148,9 +151,35 @@ def _fit_one(P, c, Y, fw, x0=None):
     x_gn = _gauss_newton(c, fun, x0, lo, hi, jac=jac)
     if x_gn is not None:
         return x_gn
+    from scipy.optimize import least_squares
     res = least_squares(fun, x0, bounds=(lo, hi), x_scale=np.maximum(hi - lo, 1e-9) / 10,
                         method="trf", max_nfev=200)
     return res.x
+
+
+def _grid_refine(grid, axis, tab, sw, Y, scale, vals, j) -> float:
+    """The exact minimizer over [grid[j-1], grid[j+1]] of the weighted SS of Y + scale *
+    contribution, for a contribution interpolated linearly between the rows of ``tab`` (G, T, C)
+    in the grid's value (``axis`` "linear") or in its logarithm ("log"); ``vals`` (G,) the SS at
+    the grid values, j their argmin. On a segment [u_a, u_b] the residual is (1 - w) Z_a + w Z_b
+    (Z_g = sw (Y + scale tab_g)), its SS a quadratic in w minimized in closed form (no line
+    search: the bounded scalar search it replaces found the same point to its tolerance)."""
+    u = np.log(grid) if axis == "log" else np.asarray(grid, float)
+    best_f, best_u = float(vals[j]), float(u[j])
+    Zj = sw * (Y + scale * tab[j])
+    for i in (j - 1, j + 1):
+        if not 0 <= i < grid.size or u[i] == u[j]:
+            continue
+        Zi = sw * (Y + scale * tab[i])
+        A, C, B = float(vals[j]), float(vals[i]), float(np.sum(Zj * Zi))
+        den = A - 2.0 * B + C                       # |Z_i - Z_j|^2 >= 0
+        if not den > 0:
+            continue
+        w = min(max((A - B) / den, 0.0), 1.0)       # 0 at grid[j], 1 at grid[i]
+        f = A * (1 - w) ** 2 + 2 * B * w * (1 - w) + C * w * w
+        if f < best_f:
+            best_f, best_u = f, float(u[j] + w * (u[i] - u[j]))
+    return float(np.exp(best_u)) if axis == "log" else best_u
 
 
 def _frame_normal(P, c, Y):
