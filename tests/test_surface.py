@@ -68,3 +68,15 @@ def test_closed_form_loo_is_the_refit_loo():
     ref = np.array([_loo_refit(xy, z, s) for s in grid])
     np.testing.assert_allclose(fast, ref, rtol=1e-6)
     assert np.argmin(fast) == np.argmin(ref)
+
+
+@pytest.mark.parametrize("smoothing", [0.0, 1e-3, 10.0])
+def test_thin_plate_matches_scipy_rbf_interpolator(smoothing):
+    from scipy.interpolate import RBFInterpolator
+    from skimsk.video.surface import ThinPlate
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-20.0, 30.0, (25, 2))
+    z = 0.3 * xy[:, 0] - 0.1 * xy[:, 1] + rng.normal(0.0, 0.5, 25)
+    p = rng.uniform(-25.0, 35.0, (60, 2))
+    ref = RBFInterpolator(xy, z, kernel="thin_plate_spline", smoothing=smoothing, degree=1)(p)
+    np.testing.assert_allclose(ThinPlate(xy, z, smoothing)(p), ref, rtol=0, atol=1e-9)

@@ -45,9 +45,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
 
 from ..errors import InputError
+from ..video.bspline import evaluate, interp_spline
 from ..video.iir import lfilter
 
 def printed_decimals(time_s, max_decimals: int = 9) -> int | None:
@@ -307,8 +307,8 @@ def quintic_derivatives(time_s, x, t_eval=None):
     x = np.asarray(x, float)
     z = np.zeros(x.shape[1:])
     bc = ([(3, z), (4, z)], [(3, z), (4, z)])      # natural: 3rd and 4th derivatives zero
-    s = make_interp_spline(t, x, k=5, bc_type=bc, axis=0)
-    return s(te), s(te, 1), s(te, 2)
+    s = interp_spline(t, x, 5, bc)         # scipy's make_interp_spline(..., axis=0)
+    return evaluate(*s, te), evaluate(*s, te, 1), evaluate(*s, te, 2)
 
 
 def process_coordinates(time_s, q, cutoff_hz: float | None = None, method: str = "opensim"):

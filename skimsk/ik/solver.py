@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from scipy.interpolate import CubicSpline
 
 from ..types import Motion, Trajectory
 from .checks import IKWarning, prepare_inputs
@@ -227,7 +226,8 @@ def _interpolate(known: np.ndarray, Qk: np.ndarray, tgt: np.ndarray) -> np.ndarr
     """Cubic-spline (not-a-knot) interpolation of the solved frames at frame indices ``tgt``."""
     if known.size < 4:
         return np.stack([np.interp(tgt, known, Qk[:, j]) for j in range(Qk.shape[1])], axis=1)
-    return CubicSpline(known, Qk, axis=0)(tgt)
+    from ..video.bspline import evaluate, interp_spline
+    return evaluate(*interp_spline(known, Qk, 3), tgt)      # = scipy's CubicSpline(known, Qk)
 
 
 def _first_frame(prob: _Problem, q, x, w, settings: IKSettings, yaw):

@@ -29,11 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
-from scipy.interpolate import BSpline
 from scipy.linalg import cho_solve_banded, cholesky_banded, LinAlgError
 
 from ..errors import InputError
 from ..types import Trajectory
+from .bspline import design_matrix, evaluate
 from .iir import butter_lowpass_sos, sosfiltfilt
 
 K = 5          # spline degree (quintic, m = 3)
@@ -84,7 +84,7 @@ def _system(u: np.ndarray, w: np.ndarray):
     """Knots, design matrix, banded B'WB and banded penalty for sample times u (unit spacing)."""
     n = len(u)
     t = np.r_[[u[0]] * K, u, [u[-1]] * K]
-    B = BSpline.design_matrix(u, t, K).tocsr()
+    B = design_matrix(u, t, K)
     G = B.T @ sparse.diags(w) @ B
     D = _deriv_matrix(t, 5)
     D = _deriv_matrix(t[1:-1], 4) @ D
@@ -94,7 +94,7 @@ def _system(u: np.ndarray, w: np.ndarray):
     a, b = u[:-1, None], u[1:, None]
     nodes = (0.5 * (b - a) * g + 0.5 * (a + b)).ravel()
     wts = (0.5 * (b - a) * gw).ravel()
-    E = BSpline.design_matrix(nodes, t2, 2).tocsr()
+    E = design_matrix(nodes, t2, 2)
     Q = E.T @ sparse.diags(wts) @ E
     Om = D.T @ Q @ D
     return t, B, _band(G, n + 4), _band(Om, n + 4)
@@ -284,11 +284,11 @@ def smooth_series(time_s, y, *, noise_sd=None, lam=None, max_gap_s: float = 0.1,
         else:
             lam_c = lam_all[cols]
             dof_c = np.full(len(cols), np.nan)
-        spl = BSpline(it["t"], _final_fit(it, lam_c), K, extrapolate=False)
+        coef = _final_fit(it, lam_c)
         uu = u[a:b]
-        pos[a:b, cols] = spl(uu)
-        vel[a:b, cols] = spl.derivative(1)(uu) / h
-        acc[a:b, cols] = spl.derivative(2)(uu) / h ** 2
+        pos[a:b, cols] = evaluate(it["t"], coef, K, uu, extrapolate=False)
+        vel[a:b, cols] = evaluate(it["t"], coef, K, uu, 1, extrapolate=False) / h
+        acc[a:b, cols] = evaluate(it["t"], coef, K, uu, 2, extrapolate=False) / h ** 2
         # a column may hold several segments: report the lam / dof of its longest one
         first = np.isnan(lam_out[cols]) | (b - a > T // 2)
         lam_out[cols[first]] = lam_c[first]

@@ -2,7 +2,8 @@
 
 Smoothing thin-plate spline (Duchon 1977; Wahba 1990, Spline Models for Observational Data,
 ch. 2), fitted with ``scipy.interpolate.RBFInterpolator(kernel="thin_plate_spline",
-smoothing=...)``. The smoothing is given, or chosen by leave-one-out cross-validation over a
+smoothing=...)``'s system, solved here (:class:`ThinPlate`; scipy.interpolate costs 0.4 s of
+start-up; tests/test_surface.py holds the two to 1e-9). The smoothing is given, or chosen by leave-one-out cross-validation over a
 grid (closed form: the spline minimizes squared error plus a penalty that does not depend on
 the points, so the leave-one-out error at point i is c_i / B_ii with c = B z the kernel
 coefficients and B the kernel block of the inverse of the fit's system; Rippa 1999, Adv.
@@ -15,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import RBFInterpolator
 
 from ..errors import InputError
 
@@ -28,7 +28,7 @@ class SnowSurface:
     """Fitted surface. residual_m: z - s(x, y) at the fit points; loo_rms_m: leave-one-out
     prediction RMS (m) at the chosen smoothing; bounds: (xmin, xmax, ymin, ymax) of the data."""
 
-    interp: RBFInterpolator
+    interp: "ThinPlate"
     points_m: np.ndarray          # (N, 3)
     smoothing: float
     residual_m: np.ndarray        # (N,)
@@ -70,8 +70,43 @@ class SnowSurface:
         return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
 
 
+class ThinPlate:
+    """The smoothing thin-plate spline s(p) = sum_i a_i K(|p - p_i|) + b0 + b' (p - c0) / sc
+    through points xy (N, 2) with values z (N,): [[K + s I, P], [P', 0]] [a; b] = [z; 0]
+    (K(r) = r² log r, P = [1, (xy - c0) / sc]: the centred, scaled linear polynomials, as
+    ``scipy.interpolate.RBFInterpolator(xy, z, kernel="thin_plate_spline", smoothing=s,
+    degree=1)`` builds and solves it). Called with points (M, 2): the values (M,)."""
+
+    def __init__(self, xy, z, smoothing: float):
+        self.xy = np.asarray(xy, float)
+        z = np.asarray(z, float)
+        n = len(z)
+        self.c0 = self.xy.mean(axis=0)
+        self.sc = max(float(np.abs(self.xy - self.c0).max()), 1e-12)
+        M = np.zeros((n + 3, n + 3))
+        M[:n, :n] = _kernel(self.xy, self.xy) + smoothing * np.eye(n)
+        M[:n, n:] = self._poly(self.xy)
+        M[n:, :n] = M[:n, n:].T
+        sol = np.linalg.solve(M, np.r_[z, np.zeros(3)])
+        self.a, self.b = sol[:n], sol[n:]
+
+    def _poly(self, p):
+        return np.c_[np.ones(len(p)), (p - self.c0) / self.sc]
+
+    def __call__(self, p) -> np.ndarray:
+        p = np.atleast_2d(np.asarray(p, float))
+        return _kernel(p, self.xy) @ self.a + self._poly(p) @ self.b
+
+
+def _kernel(p, q) -> np.ndarray:
+    """(M, N) thin-plate kernel r² log r between points p (M, 2) and q (N, 2) (0 at r = 0)."""
+    r = np.linalg.norm(p[:, None, :] - q[None, :, :], axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(r > 0, r ** 2 * np.log(np.where(r > 0, r, 1.0)), 0.0)
+
+
 def _fit(xy, z, s):
-    return RBFInterpolator(xy, z, kernel="thin_plate_spline", smoothing=s, degree=1)
+    return ThinPlate(xy, z, s)
 
 
 def _loo(xy, z, s):
@@ -109,7 +144,7 @@ def fit_surface(points_m, *, smoothing: float | None = None,
                 noise_sd_m: float | None = None) -> SnowSurface:
     """Fit z = s(x, y) to points (N, 3) m (N >= 4, not all on one line in plan).
 
-    smoothing: RBFInterpolator's smoothing (m² scale of the kernel system); None -> from
+    smoothing: the kernel system's smoothing (m² scale of the kernel system); None -> from
     ``noise_sd_m`` (discrepancy principle) when given, else leave-one-out CV."""
     p = np.asarray(points_m, float)
     if p.ndim != 2 or p.shape[1] != 3:
