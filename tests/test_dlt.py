@@ -180,3 +180,24 @@ def test_radial_distortion_terms(rig):
     uv = cam.project(rig.control_true_m[:5])
     ideal = cam.P @ np.c_[rig.control_true_m[:5], np.ones(5)].T
     assert np.allclose(cam.undistort(uv), (ideal[:2] / ideal[2]).T, atol=1e-6)
+
+
+def test_reprojection_refinement_matches_scipy_levenberg_marquardt(rig):
+    """dlt.refine_reprojection (hand-written, for scipy.optimize's start-up cost) reaches the
+    minimum that scipy's MINPACK Levenberg-Marquardt reaches, from the same linear DLT start."""
+    from scipy.optimize import least_squares
+    cp = _exact_cp(rig)
+    for cam in R.rig_cameras(rig, noise_px=1.5, rng=np.random.default_rng(4)):
+        idx = [list(cp.ids).index(c) for c in cam.control_ids]
+        xyz, uv = cp.xyz_m[idx], cam.control_uv_px
+        P, _ = dlt._linear_dlt(xyz, uv)
+        L0 = (P / P[2, 3]).ravel()[:11]
+        ref = least_squares(dlt._reproj_residual, L0, jac=dlt._reproj_jac, args=(xyz, uv),
+                            method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+        got = dlt.refine_reprojection(L0, xyz, uv)
+        cost = lambda L: float(np.sum(dlt._reproj_residual(L, xyz, uv) ** 2))  # noqa: E731
+        assert cost(got) <= cost(ref) * (1 + 1e-12)
+        assert cost(got) < cost(L0)
+        # the same projection: reprojected control points within a micro-pixel
+        np.testing.assert_allclose(dlt._reproj_residual(got, xyz, uv),
+                                   dlt._reproj_residual(ref, xyz, uv), rtol=0, atol=1e-6)

@@ -32,7 +32,6 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
-from scipy.interpolate import CubicSpline, interp1d
 
 from ..errors import InputError
 
@@ -150,6 +149,7 @@ def _check_series(name, time_s, arrays: dict, nan_policy: str, source: str = "")
 
 
 def _resampler(t, x, kind):
+    from scipy.interpolate import CubicSpline, interp1d     # off the trial path (start-up cost)
     if kind == "cubic" and t.size > 3:
         return CubicSpline(t, x, axis=0, bc_type="natural")     # == OpenSim's GCVSpline(3)
     return interp1d(t, x, axis=0, assume_sorted=True)

@@ -23,7 +23,6 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..errors import InputError
 from ..types import Keypoints, Trajectory
@@ -173,6 +172,41 @@ def _reproj_jac(L, xyz, uv):
     return J
 
 
+def refine_reprojection(L, xyz, uv, iters: int = 100) -> np.ndarray:
+    """The 11 DLT parameters minimising the squared reprojection error (px²) from ``L``:
+    Levenberg-Marquardt with the analytic Jacobian (Marquardt 1963: damping mu diag(J'J)),
+    iterated until the cost stops falling (relative 1e-14) - the minimum that
+    ``scipy.optimize.least_squares(method="lm")`` reaches to its tolerance (tests/test_dlt.py;
+    hand-written for the start-up cost of scipy.optimize, ~0.25 s a trial)."""
+    L = np.asarray(L, float).copy()
+    r = _reproj_residual(L, xyz, uv)
+    cost = float(r @ r)
+    mu = 1e-3
+    for _ in range(iters):
+        J = _reproj_jac(L, xyz, uv)
+        A, g = J.T @ J, J.T @ r
+        d = np.maximum(np.diag(A), 1e-300)
+        while True:
+            try:
+                step = -np.linalg.solve(A + mu * np.diag(d), g)
+            except np.linalg.LinAlgError:
+                step = np.full_like(L, np.nan)
+            Ln = L + step
+            rn = _reproj_residual(Ln, xyz, uv)
+            cn = float(rn @ rn)
+            if np.isfinite(cn) and cn <= cost:
+                break
+            mu *= 10.0
+            if mu > 1e20:
+                return L
+        done = cost - cn <= 1e-14 * cost or np.all(np.abs(step) <= 1e-15 * np.abs(L).max())
+        L, r, cost = Ln, rn, cn
+        mu = max(mu / 10.0, 1e-12)
+        if done:
+            break
+    return L
+
+
 def calibrate_camera(name: str, ids, xyz_m, uv_px, *, refine: bool = True,
                      distortion_terms: int = 0,
                      warn_condition: float = WARN_CONDITION) -> DltCamera:
@@ -209,13 +243,14 @@ def calibrate_camera(name: str, ids, xyz_m, uv_px, *, refine: bool = True,
             ideal = _reproj_residual(x[:11], xyz, np.zeros_like(uv)).reshape(2, -1).T
             pred = _distort(ideal, x[11:], c, s)
             return (pred - uv).T.ravel()
+        from scipy.optimize import least_squares
         sol = least_squares(fun, np.r_[L, k], method="lm", x_scale="jac")
         if np.all(np.isfinite(sol.x)):
             L, k = sol.x[:11], sol.x[11:]
     elif refine and len(ids) >= 7:
-        sol = least_squares(_reproj_residual, L, jac=_reproj_jac, args=(xyz, uv), method="lm")
-        if np.all(np.isfinite(sol.x)):
-            L = sol.x
+        Lr = refine_reprojection(L, xyz, uv)
+        if np.all(np.isfinite(Lr)):
+            L = Lr
     cam = DltCamera(name, L, ids, np.zeros(len(ids)), cond, k, c, s)
     return dataclasses.replace(cam, residual_px=np.linalg.norm(cam.project(xyz) - uv, axis=1))
 
