@@ -43,7 +43,7 @@ def test_batched_null_scores_equal_one_score_per_surrogate(problem):
         if not fits_linear(cl):
             continue
         ref = [cv_score(P, [cl], folds, Y)[0] for Y in Ys]
-        np.testing.assert_allclose(cv_scores_linear(P, cl, folds, Ys), ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(cv_scores_linear(P, cl, folds, Ys), ref, rtol=0, atol=1e-10)
         tried += 1
     assert tried >= 3
 

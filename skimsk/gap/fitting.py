@@ -218,15 +218,24 @@ def cv_scores_linear(P, c, folds, Ys) -> np.ndarray:
     """``cv_score(P, [c], folds, Y)[0]`` for every residual Y of ``Ys`` (S, T, C), for a
     candidate fitted by its normal equations (:func:`fits_linear`): the per-frame terms and
     each fold's Gram matrix are shared by all S residuals, the fold systems solved for all of
-    them at once (the null test's surrogates). Same fits and scores as one call per Y."""
+    them at once (the null test's surrogates). The held-out SS after the fit is the quadratic
+    of the normal equations, SS(Y + s off) + 2 x'h + x'Mx with M, h the per-frame terms summed
+    over the held-out frames (the contribution is offset + sum_i x_i B_i): no (S, T, C)
+    residual is formed per fold. Same fits and scores as one call per Y (to rounding)."""
     B, cols = c.basis
     e = c.effect
     lo, hi = e.bounds()
-    Gt = _gram(P, c)["Gt"]
+    Gt = _gram(P, c)["Gt"]                                                 # (T, P, P)
     off = getattr(c, "offset", None)
     Yc = Ys[:, :, cols] + (0.0 if off is None else P.scale[cols] * off[:, cols])
     Hs = np.einsum("itc,stc->sti", B, P.w[:, cols] * P.scale[cols] * Yc)    # (S, T, P)
     S = Ys.shape[0]
+    b_t = _ss_frames(P, Ys)                                                # (S, T)
+    if off is None:
+        q_t = b_t
+    else:                               # per frame SS of Y + s offset over every channel
+        Z = Ys + P.scale * off
+        q_t = np.einsum("stc,stc->st", Z, P.w * Z)
     before, after = np.zeros(S), np.zeros(S)
     for tr, te in folds:
         fw = P.frames(tr).astype(float)
@@ -238,37 +247,24 @@ def cv_scores_linear(P, c, folds, Ys) -> np.ndarray:
             X = np.linalg.lstsq(G, g.T, rcond=None)[0].T
             for k in np.flatnonzero(~(np.all(X >= lo, axis=1) & np.all(X <= hi, axis=1))):
                 X[k] = box_lsq(G, g[k], lo, hi)
-        if isinstance(c, Linearized):
-            D = np.repeat(c.offset[None], S, axis=0)
-            D[:, :, cols] += np.einsum("si,itc->stc", X, B)
-        else:
-            D = np.stack([c.delta(x) for x in X])
-        # channels the candidate leaves unchanged keep their share of SS_before (per channel,
-        # shared by every candidate of the null test); the others are summed afresh
-        bcol = _ss_columns(P, te, Ys)                                      # (S, C)
-        hit = np.flatnonzero(np.any(D != 0, axis=(0, 1)))
-        rest = np.ones(bcol.shape[1], bool)
-        rest[hit] = False
-        wt = P.frames(te).astype(float)[None, :, None] * P.w[None][:, :, hit]
-        before += bcol.sum(axis=1)
-        after += bcol[:, rest].sum(axis=1) + np.sum(
-            wt * (Ys[:, :, hit] + P.scale[hit] * D[:, :, hit]) ** 2, axis=(1, 2))
+        ft = P.frames(te).astype(float)
+        M = np.einsum("t,tij->ij", ft, Gt)
+        h = ft @ Hs                                                        # (S, P)
+        before += b_t @ ft
+        after += q_t @ ft + 2.0 * np.sum(X * h, axis=1) + np.einsum("si,ij,sj->s", X, M, X)
     ok = before > 0
-    return np.where(ok, 1 - after / np.where(ok, before, 1.0), 0.0)
+    return np.where(ok, 1 - np.maximum(after, 0.0) / np.where(ok, before, 1.0), 0.0)
 
 
-def _ss_columns(P, windows, Ys):
-    """(S, C) weighted sums of squares of each residual of Ys (S, T, C) per channel over the
-    frames of ``windows``, cached for the last Ys seen."""
-    cache = P.__dict__.setdefault("_ss_cols", {})
+def _ss_frames(P, Ys):
+    """(S, T) weighted sum of squares over the channels of each residual of Ys (S, T, C) per
+    frame, cached for the last Ys seen (shared by the null test's candidates)."""
+    cache = P.__dict__.setdefault("_ss_frames", {})
     if cache.get("Ys") is not Ys:
         cache.clear()
         cache["Ys"] = Ys
-    key = tuple(windows)
-    if key not in cache:
-        wt = P.frames(windows).astype(float)[None, :, None] * P.w[None]
-        cache[key] = np.sum(wt * Ys ** 2, axis=1)
-    return cache[key]
+        cache["b"] = np.einsum("stc,stc->st", Ys, P.w * Ys)
+    return cache["b"]
 
 
 def box_lsq(G, g, lo, hi, iters: int = 50):
