@@ -83,3 +83,21 @@ def test_grid_refinement_closed_form_matches_bounded_scalar_search(axis):
         assert a <= x <= b
         assert ss(x) <= ss(ref) * (1 + 1e-12) + 1e-12
         assert abs(x - ref) <= 1e-6 * (b - a)
+
+
+def test_batched_grid_scores_equal_one_score_per_surrogate(problem):
+    """The null test's batched scores of grid candidates (time_offset: grid search only;
+    filter_mismatch: grid search + closed-form refinement) from per-frame terms equal one
+    ``cv_score`` per surrogate."""
+    from skimsk.gap.fitting import cv_scores_grid, fits_grid
+    P, folds, fit, cands = problem
+    rng = np.random.default_rng(3)
+    Ys = np.stack([surrogate(P.Y, P.w, rng) for _ in range(3)] + [P.Y])
+    names = set()
+    for c in cands:
+        if not fits_grid(c):
+            continue
+        ref = [cv_score(P, [c], folds, Y)[0] for Y in Ys]
+        np.testing.assert_allclose(cv_scores_grid(P, c, folds, Ys), ref, rtol=0, atol=1e-9)
+        names.add(c.effect.name)
+    assert {"time_offset", "filter_mismatch"} <= names

@@ -35,7 +35,8 @@ import numpy as np
 from ..errors import InputError
 from .effects import NotApplicable
 from .fitting import (Candidate, Linearized, Problem, _block_ids, cv_score,  # noqa: F401
-                      cv_scores_linear, fit_set, fits_linear, noise_floor)
+                      cv_scores_grid, cv_scores_linear, fit_set, fits_grid, fits_linear,
+                      noise_floor)
 
 SEPARATE_BY = {
     frozenset({"plate_gain", "segment_inertia"}): "a static trial standing on the plates "
@@ -224,6 +225,7 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
     if surr:       # every surrogate at once for the candidates fitted by normal equations
         Ys = np.stack(surr)
         null = list(np.max([cv_scores_linear(P, c, folds, Ys) if fits_linear(c)
+                            else cv_scores_grid(P, c, folds, Ys) if fits_grid(c)
                             else [cv_score(P, [c], folds, Y)[0] for Y in surr] for c in top],
                            axis=0))
     null_level = float(max(null)) if null else 0.0

@@ -256,6 +256,73 @@ def cv_scores_linear(P, c, folds, Ys) -> np.ndarray:
     return np.where(ok, 1 - np.maximum(after, 0.0) / np.where(ok, before, 1.0), 0.0)
 
 
+def fits_grid(c) -> bool:
+    """True when ``c`` is a 1-parameter grid effect whose fit :func:`cv_scores_grid` reproduces
+    from per-frame terms: a tabulated contribution (``grid_table``), the grid optimum kept
+    (``refine`` False) or refined in closed form (``grid_axis``)."""
+    e = c.effect
+    return (not isinstance(c, Linearized) and e.grid is not None and e.n == 1
+            and hasattr(e, "grid_table") and (not getattr(e, "refine", True)
+                                               or getattr(e, "grid_axis", None) in ("linear", "log")))
+
+
+def cv_scores_grid(P, c, folds, Ys) -> np.ndarray:
+    """``cv_score(P, [c], folds, Y)[0]`` for every residual Y of ``Ys`` (S, T, C), for a grid
+    candidate (:func:`fits_grid`): with the contribution interpolated linearly between the
+    tabulated rows R_g, every SS the fit and the score need - at a grid value, between two
+    adjacent ones, on the training or the held-out frames - is a sum over frames of the
+    per-frame terms sum_c w Y², sum_c w s Y R_g, sum_c w s² R_g R_h (h = g, g + 1), computed
+    once for all folds and residuals. Same fits (grid search, closed-form refinement) and
+    scores as one call per Y (to rounding)."""
+    e = c.effect
+    tab = np.asarray(e.grid_table(c.prep), float)                          # (G, T, C)
+    refine = getattr(e, "refine", True)
+    axis = getattr(e, "grid_axis", None)
+    u = np.log(e.grid) if axis == "log" else np.asarray(e.grid, float)
+    sc = P.scale
+    a_t = _ss_frames(P, Ys)                                                # (S, T)
+    c_t = np.einsum("stc,gtc->sgt", P.w * sc * Ys, tab)                    # (S, G, T)
+    ws2 = P.w * sc ** 2
+    d_t = np.einsum("gtc,gtc->gt", tab, ws2 * tab)                         # (G, T)
+    e_t = np.einsum("gtc,gtc->gt", tab[:-1], ws2 * tab[1:])                # (G-1, T)
+    S, G = Ys.shape[0], tab.shape[0]
+    sidx = np.arange(S)
+    before, after = np.zeros(S), np.zeros(S)
+    for tr, te in folds:
+        fw = P.frames(tr).astype(float)
+        a, cg, d, ee = a_t @ fw, c_t @ fw, d_t @ fw, e_t @ fw
+        vals = a[:, None] + 2.0 * cg + d[None]                             # (S, G)
+        j = np.argmin(vals, axis=1)
+        i_best, w_best = j.copy(), np.zeros(S)
+        if refine:
+            f_best = vals[sidx, j]
+            for step in (-1, 1):
+                i = j + step
+                ok = (i >= 0) & (i < G)
+                ic = np.clip(i, 0, G - 1)
+                A, C = vals[sidx, j], vals[sidx, ic]
+                B = a + cg[sidx, j] + cg[sidx, ic] + np.where(
+                    ok, ee[np.clip(np.minimum(j, ic), 0, G - 2)], 0.0)
+                den = A - 2.0 * B + C
+                ok &= (den > 0) & (u[ic] != u[j])
+                w = np.clip((A - B) / np.where(ok, den, 1.0), 0.0, 1.0)
+                f = A * (1 - w) ** 2 + 2 * B * w * (1 - w) + C * w * w
+                better = ok & (f < f_best)
+                f_best = np.where(better, f, f_best)
+                i_best = np.where(better, ic, i_best)
+                w_best = np.where(better, w, w_best)
+        ft = P.frames(te).astype(float)
+        a, cg, d, ee = a_t @ ft, c_t @ ft, d_t @ ft, e_t @ ft
+        cj, ci = cg[sidx, j], cg[sidx, i_best]
+        eji = np.where(i_best != j, ee[np.clip(np.minimum(j, i_best), 0, G - 2)], d[j])
+        w = w_best
+        before += a
+        after += a + 2.0 * ((1 - w) * cj + w * ci) + (1 - w) ** 2 * d[j] \
+            + 2.0 * w * (1 - w) * eji + w * w * d[i_best]
+    ok = before > 0
+    return np.where(ok, 1 - np.maximum(after, 0.0) / np.where(ok, before, 1.0), 0.0)
+
+
 def _ss_frames(P, Ys):
     """(S, T) weighted sum of squares over the channels of each residual of Ys (S, T, C) per
     frame, cached for the last Ys seen (shared by the null test's candidates)."""
