@@ -372,11 +372,13 @@ def box_lsq(G, g, lo, hi, iters: int = 50):
     return np.clip(x, lo, hi)
 
 
-def _gauss_newton(c, fun, x0, lo, hi, iters: int = 12, jac=None):
+def _gauss_newton(c, fun, x0, lo, hi, iters: int = 60, jac=None):
     """Projected Gauss-Newton with the effect's Jacobian (``jac``, analytic where the effect has
     one) or a forward-difference one (effects nearly linear in their
     parameters: masses, drag area, tilts, scales): steps clipped to the bounds, halved while the
-    cost does not fall. None when it does not converge (the caller falls back to TRF)."""
+    cost does not fall. None when it does not converge (the caller falls back to TRF). Most fits
+    converge in a few steps; ``iters`` allows the slow ones (a wind's direction and the drag
+    area, ~20-60 steps along their valley) to finish without TRF, at a cost as low or lower."""
     span = np.maximum(hi - lo, 1e-12)
     at_lo, at_hi = lo + 1e-12 * span, hi - 1e-12 * span
     tiny_step, tiny_move = 1e-6 * span, 1e-7 * span
