@@ -145,38 +145,37 @@ def dynamic_floor(case, kn: KeypointNoise, weights: dict | None = None,
     m = case.mass_kg
     # keypoint covariance on the case's frames (nearest video frame)
     kt = np.asarray(np.round((case.time_s - case.time_s[0]) * kn.rate_hz), int)
-    var = np.zeros((T, 6))
+    use = [j for j, (i, wi) in enumerate(zip(idx, w)) if i >= 0 and wi > 0]
+    fids = [fr[j][1] for j in use]
+    C = kn.cov_m2[np.minimum(kt, kn.cov_m2.shape[0] - 1)][:, [idx[j] for j in use]]  # (T, n, 3, 3)
+    ok = np.all(np.isfinite(C), axis=(2, 3))                                   # (T, n)
+    wk = np.where(ok, w[use][None], 0.0)
+    C = np.where(ok[..., None, None], C, 0.0)
+    # the Jacobians per frame (Pinocchio), the algebra batched over the frames
+    Jm = np.empty((T, len(use), 3, nv))
+    Jc, Ag = np.empty((T, 3, nv)), np.empty((T, 3, nv))
+    Gp = np.zeros((T, 6, nv))
     for k in range(T):
         q = case.q[k]
         pin.computeJointJacobians(pm, data, q)
         pin.framesForwardKinematics(pm, data, q)
-        rows, covs = [], []
-        for (n, fid), i, wi in zip(fr, idx, w):
-            if i < 0 or wi <= 0:
-                continue
-            C = kn.cov_m2[min(kt[k], kn.cov_m2.shape[0] - 1), i]
-            if not np.all(np.isfinite(C)):
-                continue
-            rows.append((wi, pin.getFrameJacobian(pm, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]))
-            covs.append(C)
-        if len(rows) < 3:
-            continue
-        J = np.concatenate([r for _, r in rows])                     # (3n, nv)
-        Wd = np.repeat([wi for wi, _ in rows], 3)
-        H = J.T @ (Wd[:, None] * J)
-        A = np.linalg.pinv(H, rcond=1e-9) @ (J.T * Wd)               # (nv, 3n)
-        Sp = np.zeros((J.shape[0], J.shape[0]))
-        for j, C in enumerate(covs):
-            Sp[3 * j:3 * j + 3, 3 * j:3 * j + 3] = C
-        Sq = A @ Sp @ A.T
-        Jc = pin.jacobianCenterOfMass(pm, data, q, False)
-        Ag = pin.computeCentroidalMap(pm, data, q)
-        Ga = np.vstack([m * Jc, Ag[3:]])
-        Gp = np.zeros((6, nv))
+        for j, fid in enumerate(fids):
+            Jm[k, j] = pin.getFrameJacobian(pm, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        Jc[k] = pin.jacobianCenterOfMass(pm, data, q, False)
+        Ag[k] = pin.computeCentroidalMap(pm, data, q)[3:]
         for F, (fid, r) in zip(Fw, pf):
             Jf = pin.getFrameJacobian(pm, data, fid, pin.LOCAL_WORLD_ALIGNED)
             R = data.oMf[fid].rotation
             Jp = Jf[:3] - pin.skew(R @ r) @ Jf[3:]
-            Gp[3:] += pin.skew(F[k]) @ (Jp - Jc)
-        var[k] = ga ** 2 * np.diag(Ga @ Sq @ Ga.T) + gp ** 2 * np.diag(Gp @ Sq @ Gp.T)
+            Gp[k, 3:] += pin.skew(F[k]) @ (Jp - Jc[k])
+    # dq = A dp, A = (J^T W J)^+ J^T W: Sq = A Sp A^T = H^+ (sum_j w_j² J_j^T C_j J_j) H^+^T
+    n3 = 3 * len(use)
+    WJ = (wk[:, :, None, None] * Jm).reshape(T, n3, nv)
+    H = np.swapaxes(WJ, 1, 2) @ Jm.reshape(T, n3, nv)
+    Hp = np.linalg.pinv(H, rcond=1e-9)
+    N = np.swapaxes(WJ, 1, 2) @ (wk[:, :, None, None] * (C @ Jm)).reshape(T, n3, nv)
+    Sq = Hp @ N @ np.swapaxes(Hp, 1, 2)
+    Ga = np.concatenate([m * Jc, Ag], axis=1)                                  # (T, 6, nv)
+    var = ga ** 2 * np.sum((Ga @ Sq) * Ga, axis=2) + gp ** 2 * np.sum((Gp @ Sq) * Gp, axis=2)
+    var[ok.sum(axis=1) < 3] = 0.0                 # fewer than 3 keypoints: IK undetermined
     return np.sqrt(np.mean(var, axis=0))

@@ -175,32 +175,53 @@ def _reproj_jac(L, xyz, uv):
 def refine_reprojection(L, xyz, uv, iters: int = 100) -> np.ndarray:
     """The 11 DLT parameters minimising the squared reprojection error (px²) from ``L``:
     Levenberg-Marquardt with the analytic Jacobian (Marquardt 1963: damping mu diag(J'J)),
-    iterated until the cost stops falling (relative 1e-14) - the minimum that
-    ``scipy.optimize.least_squares(method="lm")`` reaches to its tolerance (tests/test_dlt.py;
-    hand-written for the start-up cost of scipy.optimize, ~0.25 s a trial)."""
+    iterated until the cost stops falling (relative 1e-12) or the step vanishes - the minimum
+    that ``scipy.optimize.least_squares(method="lm")`` reaches to its tolerance
+    (tests/test_dlt.py; hand-written for the start-up cost of scipy.optimize, ~0.25 s a trial)."""
+    xyz = np.asarray(xyz, float)
+    uv = np.asarray(uv, float)
+    n = len(xyz)
+    Xh = np.ones((n, 4))
+    Xh[:, :3] = xyz
+
+    def resid(L):
+        d = xyz @ L[8:11] + 1.0
+        return np.concatenate([(Xh @ L[0:4]) / d - uv[:, 0], (Xh @ L[4:8]) / d - uv[:, 1]])
+
+    def jac(L):
+        d = xyz @ L[8:11] + 1.0
+        u, v = (Xh @ L[0:4]) / d, (Xh @ L[4:8]) / d
+        J = np.zeros((2 * n, 11))
+        J[:n, 0:4] = Xh / d[:, None]
+        J[:n, 8:11] = -u[:, None] * xyz / d[:, None]
+        J[n:, 4:8] = J[:n, 0:4]
+        J[n:, 8:11] = -v[:, None] * xyz / d[:, None]
+        return J
+
     L = np.asarray(L, float).copy()
-    r = _reproj_residual(L, xyz, uv)
+    r = resid(L)
     cost = float(r @ r)
     mu = 1e-3
     for _ in range(iters):
-        J = _reproj_jac(L, xyz, uv)
+        J = jac(L)
         A, g = J.T @ J, J.T @ r
-        d = np.maximum(np.diag(A), 1e-300)
+        D = np.diag(np.maximum(np.diag(A), 1e-300))
         while True:
             try:
-                step = -np.linalg.solve(A + mu * np.diag(d), g)
+                step = -np.linalg.solve(A + mu * D, g)
             except np.linalg.LinAlgError:
                 step = np.full_like(L, np.nan)
-            Ln = L + step
-            rn = _reproj_residual(Ln, xyz, uv)
+            if np.all(np.abs(step) <= 1e-13 * np.abs(L).max()):
+                return L                                     # converged: nothing left to move
+            rn = resid(L + step)
             cn = float(rn @ rn)
             if np.isfinite(cn) and cn <= cost:
                 break
             mu *= 10.0
-            if mu > 1e20:
+            if mu > 1e12:
                 return L
-        done = cost - cn <= 1e-14 * cost or np.all(np.abs(step) <= 1e-15 * np.abs(L).max())
-        L, r, cost = Ln, rn, cn
+        done = cost - cn <= 1e-12 * cost
+        L, r, cost = L + step, rn, cn
         mu = max(mu / 10.0, 1e-12)
         if done:
             break
