@@ -212,3 +212,33 @@ def test_residual_report_thresholds_and_windows():
     assert all(r["rms"] < 1e-9 and r["rms_ok"] for r in mz)   # force line through the COM
     with pytest.raises(InputError, match="has no frame"):
         residual_report(res, [("late", 5.0, 6.0)])
+
+
+def test_remembered_frame_placements_follow_changes_of_q_and_of_the_model():
+    """frame_placements remembers its last results: a q changed in place or a moved joint gives
+    Pinocchio's new placements, and the arrays returned are the caller's own."""
+    from skimsk.dynamics.loads import frame_placements
+    model, _ = two_leg()
+    model = pin.Model(model)
+    fid = model.getFrameId("calcn_l")
+    q = np.random.default_rng(5).uniform(-0.4, 0.4, (3, model.nq))
+
+    def pinocchio(q):
+        data = model.createData()
+        out = []
+        for k in range(q.shape[0]):
+            pin.framesForwardKinematics(model, data, q[k])
+            out.append(data.oMf[fid].translation.copy())
+        return np.array(out)
+
+    _, p0 = frame_placements(model, fid, q)
+    p0[:] = 0.0                                   # the caller's array: the memory is unharmed
+    np.testing.assert_allclose(frame_placements(model, fid, q)[1], pinocchio(q), atol=1e-12)
+    q[1, 0] += 0.3                                # the same array, other values
+    np.testing.assert_allclose(frame_placements(model, fid, q)[1], pinocchio(q), atol=1e-12)
+    j = model.frames[fid].parentJoint
+    M = model.jointPlacements[j]
+    before = pinocchio(q)
+    model.jointPlacements[j] = pin.SE3(M.rotation, M.translation + np.array([0.0, 0.1, 0.0]))
+    assert np.abs(pinocchio(q) - before).max() > 0.05
+    np.testing.assert_allclose(frame_placements(model, fid, q)[1], pinocchio(q), atol=1e-12)

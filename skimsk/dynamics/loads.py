@@ -63,14 +63,32 @@ def body_frame_id(model: pin.Model, body: str, who: str = "load") -> int:
                      f"{bodies} (fix applied_to_body / body in the loads setup)")
 
 
+_PLACEMENTS: dict = {}     # (id(model), fid, id(q)) -> (model, joint placements, q copy, R, p)
+
+
 def frame_placements(model: pin.Model, fid: int, q: np.ndarray):
     """World rotation (T,3,3) and origin (T,3) of frame ``fid`` along q (T, nq): all frames at
-    once (:mod:`skimsk.model.batch`), or Pinocchio frame by frame for other joint types."""
+    once (:mod:`skimsk.model.batch`), or Pinocchio frame by frame for other joint types.
+    Remembered for the last few (model, frame, q) while the model's joint placements and the
+    values of q are unchanged (a load evaluated at shifted force times, e.g. a time-offset
+    grid, asks for the same placements again); every call returns its own arrays."""
     from ..model import batch
     q = np.asarray(q, float)
+    key = (id(model), int(fid), id(q))
+    fp = batch._fingerprint(model)
+    hit = _PLACEMENTS.get(key)
+    if hit is not None and hit[0] is model and np.array_equal(hit[1], fp) and \
+            np.array_equal(hit[2], q) and \
+            np.array_equal(hit[3], model.frames[int(fid)].placement.homogeneous):
+        return hit[4].copy(), hit[5].copy()
     bm = batch.batch_model(model)
     if bm.ok and q.ndim == 2 and q.shape[1] == model.nq:
-        return batch.frame_placements(bm, batch.kinematics(bm, q), fid)
+        R, p = batch.frame_placements(bm, batch.kinematics(bm, q), fid)
+        if len(_PLACEMENTS) >= 8:
+            _PLACEMENTS.pop(next(iter(_PLACEMENTS)))
+        _PLACEMENTS[key] = (model, fp, q.copy(), model.frames[int(fid)].placement.homogeneous,
+                            R.copy(), p.copy())
+        return R, p
     data = model.createData()
     T = q.shape[0]
     R = np.empty((T, 3, 3))
