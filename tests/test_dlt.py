@@ -195,7 +195,8 @@ def test_reprojection_refinement_matches_scipy_levenberg_marquardt(rig):
         ref = least_squares(dlt._reproj_residual, L0, jac=dlt._reproj_jac, args=(xyz, uv),
                             method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15).x
         got = dlt.refine_reprojection(L0, xyz, uv)
-        cost = lambda L: float(np.sum(dlt._reproj_residual(L, xyz, uv) ** 2))  # noqa: E731
+        def cost(L, xyz=xyz, uv=uv):
+            return float(np.sum(dlt._reproj_residual(L, xyz, uv) ** 2))
         assert cost(got) <= cost(ref) * (1 + 1e-12)
         assert cost(got) < cost(L0)
         # the same projection: reprojected control points within a micro-pixel

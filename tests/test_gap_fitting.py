@@ -67,8 +67,9 @@ def test_grid_refinement_closed_form_matches_bounded_scalar_search(axis):
         # a residual minimized between two grid rows (or at a row, or at the ends)
         g0 = rng.uniform(u[0] - 0.2 * (u[1] - u[0]), u[-1])
         Y = -scale * _interp_rows(u, tab, g0) + 0.3 * rng.normal(size=(T, C))
-        ss = lambda g: float(np.sum((sw * (Y + scale * _interp_rows(      # noqa: E731
-            u, tab, np.log(g) if axis == "log" else g))) ** 2))
+        def ss(g, Y=Y):
+            return float(np.sum((sw * (Y + scale * _interp_rows(
+                u, tab, np.log(g) if axis == "log" else g))) ** 2))
         vals = np.array([ss(g) for g in grid])
         j = int(np.argmin(vals))
         a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
@@ -90,7 +91,7 @@ def test_batched_grid_scores_equal_one_score_per_surrogate(problem):
     filter_mismatch: grid search + closed-form refinement) from per-frame terms equal one
     ``cv_score`` per surrogate."""
     from skimsk.gap.fitting import cv_scores_grid, fits_grid
-    P, folds, fit, cands = problem
+    P, folds, _, cands = problem
     rng = np.random.default_rng(3)
     Ys = np.stack([surrogate(P.Y, P.w, rng) for _ in range(3)] + [P.Y])
     names = set()

@@ -21,7 +21,7 @@ def _per_frame(case, kn, weights):
     pm = case.pin_model
     data = pm.createData()
     fr = case.marker_frames()
-    m, T, nv = case.mass_kg, case.time_s.size, pm.nv
+    m, T = case.mass_kg, case.time_s.size
     fh = float(np.nanmedian(kn.cutoff_hz))
     ga = acceleration_gain(kn.rate_hz, fh, case.cutoff_hz)
     var = np.zeros((T, 6))

@@ -2,9 +2,10 @@
 
 Method (per stage; residual channels normalized to % BW, % BW·h, cm):
 1. Each candidate (:mod:`skimsk.gap.effects`) is fitted by least squares of the residual after
-   the effect, ``r + contribution(x)``, on training windows (``scipy.optimize.least_squares``
-   with bounds; 1-parameter grid effects by search over their grid, then a bounded scalar
-   refinement). Combinations are fitted by block coordinate descent (contributions add).
+   the effect, ``r + contribution(x)``, on training windows (normal equations for linear
+   effects, projected Gauss-Newton, else ``scipy.optimize.least_squares`` with bounds;
+   1-parameter grid effects by search over their grid, then a refinement between the grid
+   values, in closed form for contributions interpolated between tabulated rows). Combinations are fitted by block coordinate descent (contributions add).
 2. Blocked cross-validation over time windows (gait cycles, turn phases; leave one window out;
    Arlot & Celisse 2010, Roberts et al. 2017 for blocked CV of dependent data): the held-out
    explained gap E = 1 - SS_after / SS_before over the held-out windows, pooled over folds.

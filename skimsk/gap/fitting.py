@@ -2,9 +2,11 @@
 
 Fits minimise the weighted squared normalized residual after the effect(s), ``r + sum
 contribution``, over chosen frames: bounded linear least squares for linear effects
-(``Effect.basis``), trust-region reflective ``least_squares`` otherwise (Branch, Coleman & Li
-1999), a grid search for 1-parameter grid effects; several effects by block coordinate descent
-(their contributions add). Cross-validation leaves one time window out (blocked CV for
+(``Effect.basis``), projected Gauss-Newton for the others, trust-region reflective
+``least_squares`` where that does not converge (Branch, Coleman & Li 1999), a grid search for
+1-parameter grid effects (refined between grid values in closed form when the contribution is
+interpolated between tabulated rows, ``Effect.grid_axis``); several effects by block
+coordinate descent (their contributions add). Cross-validation leaves one time window out (blocked CV for
 dependent data; Roberts et al. 2017, Ecography 40:913).
 """
 from __future__ import annotations

@@ -28,7 +28,7 @@ class SnowSurface:
     """Fitted surface. residual_m: z - s(x, y) at the fit points; loo_rms_m: leave-one-out
     prediction RMS (m) at the chosen smoothing; bounds: (xmin, xmax, ymin, ymax) of the data."""
 
-    interp: "ThinPlate"
+    interp: ThinPlate
     points_m: np.ndarray          # (N, 3)
     smoothing: float
     residual_m: np.ndarray        # (N,)
