@@ -412,19 +412,17 @@ def ik_maps(case):
     st = case.kinematic()
     T, K = case.time_s.size, len(fr)
     J = np.zeros((T, 3 * K, pm.nv))
-    A = np.zeros((T, pm.nv, 3 * K))
     for k in range(T):
         pin.computeJointJacobians(pm, data, case.q[k])
         pin.updateFramePlacements(pm, data)
         J[k] = np.concatenate([pin.getFrameJacobian(pm, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
                                for _, fid in fr])
-        ok = st.valid[k, ::3] & (w > 0)
-        if ok.sum() < 3:
-            continue
-        rows = np.flatnonzero(np.repeat(ok, 3))
-        Jk = J[k][rows]
-        Wd = np.repeat(w[ok], 3)
-        A[k][:, rows] = np.linalg.pinv(Jk.T @ (Wd[:, None] * Jk), rcond=1e-9) @ (Jk.T * Wd)
+    # batched over the frames: an unseen marker has weight 0 (no row in J^T W J, a zero column)
+    ok = st.valid[:, ::3] & (w > 0)[None]                              # (T, K)
+    Wd = np.repeat(np.where(ok, w[None], 0.0), 3, axis=1)              # (T, 3 K)
+    JtW = np.swapaxes(J, 1, 2) * Wd[:, None, :]                        # (T, nv, 3 K)
+    A = np.linalg.pinv(JtW @ J, rcond=1e-9) @ JtW
+    A[ok.sum(axis=1) < 3] = 0.0
     case._cache["ikJA"] = (J, A)
     return J, A
 
