@@ -65,3 +65,16 @@ def test_version_and_unknown_command(argv, capsys):
         assert e.value.code == 0 and out.out.startswith("skimsk")
     else:
         assert e.value.code == 2 and "unknown command 'nope'" in out.err
+
+
+def test_the_trial_path_imports_neither_scipy_interpolate_nor_optimize():
+    """What ``skimsk gap TRIAL`` imports to run a trial stays off scipy.interpolate and
+    scipy.optimize (~0.4 s of start-up: skimsk.video.bspline, video.surface.ThinPlate and
+    video.dlt.refine_reprojection stand in; scipy is imported inside the rare paths)."""
+    mods = _modules_after("import skimsk.gap.cli, skimsk.gap.report, skimsk.gap.effects, "
+                          "skimsk.pipeline.turn, skimsk.video.process, skimsk.video.surface, "
+                          "skimsk.ik.solver, skimsk.dynamics.id, skimsk.dynamics.kinfilter, "
+                          "skimsk.gap.noise, skimsk.gap.chain")
+    assert "skimsk.gap.attribution" in mods
+    assert not [m for m in ("scipy.interpolate", "scipy.optimize", "scipy.signal",
+                            "scipy.integrate", "casadi", "matplotlib") if m in mods]
