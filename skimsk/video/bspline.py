@@ -80,7 +80,8 @@ def evaluate(t, c, k: int, x, nu: int = 0, extrapolate: bool = True) -> np.ndarr
     xs = x.ravel()
     i, B = basis(t, k, xs)
     idx = i[:, None] - k + np.arange(k + 1)[None]                  # (m, k+1)
-    out = np.einsum("mj,mj...->m...", B, c[idx])
+    c2 = c.reshape(c.shape[0], -1)
+    out = np.einsum("mj,mjp->mp", B, c2[idx]).reshape((xs.size,) + c.shape[1:])
     if not extrapolate:
         n = t.size - k - 1
         out[(xs < t[k]) | (xs > t[n])] = np.nan
@@ -144,6 +145,19 @@ def _assemble(t, k, x, conds, nl):
 
 
 def _deriv_row(t, k, xp, nu) -> np.ndarray:
-    """(n,) the nu-th derivative of each B-spline of (t, k) at the point xp."""
+    """(n,) the nu-th derivative of each B-spline of (t, k) at the point xp: only the k+1 of the
+    knot span i at xp are non-zero there, B-splines of the local knots t[i-k .. i+k+1]
+    (differentiated as splines with one unit coefficient each). At a clamped end (k+1 equal
+    knots) a spline's value is its first / last coefficient: the differenced coefficients'
+    first / last row, no basis to evaluate."""
     n = t.size - k - 1
-    return evaluate(t, np.eye(n), k, [xp], nu)[0]
+    row = np.zeros(n)
+    if xp == t[0] and t[k] == t[0]:
+        row[:k + 1] = derivative(t[:2 * k + 2], np.eye(k + 1), k, nu)[1][0]
+        return row
+    if xp == t[-1] and t[-k - 1] == t[-1]:
+        row[n - k - 1:] = derivative(t[-2 * k - 2:], np.eye(k + 1), k, nu)[1][-1]
+        return row
+    i = int(np.clip(np.searchsorted(t, xp, side="right") - 1, k, _last_span(t, k)))
+    row[i - k:i + 1] = evaluate(t[i - k:i + k + 2], np.eye(k + 1), k, [xp], nu)[0]
+    return row
