@@ -2,9 +2,10 @@
 
 Method (per stage; residual channels normalized to % BW, % BW·h, cm):
 1. Each candidate (:mod:`skimsk.gap.effects`) is fitted by least squares of the residual after
-   the effect, ``r + contribution(x)``, on training windows (``scipy.optimize.least_squares``
-   with bounds; 1-parameter grid effects by search over their grid, then a bounded scalar
-   refinement). Combinations are fitted by block coordinate descent (contributions add).
+   the effect, ``r + contribution(x)``, on training windows (normal equations for linear
+   effects, projected Gauss-Newton, else ``scipy.optimize.least_squares`` with bounds;
+   1-parameter grid effects by search over their grid, then a refinement between the grid
+   values, in closed form for contributions interpolated between tabulated rows). Combinations are fitted by block coordinate descent (contributions add).
 2. Blocked cross-validation over time windows (gait cycles, turn phases; leave one window out;
    Arlot & Celisse 2010, Roberts et al. 2017 for blocked CV of dependent data): the held-out
    explained gap E = 1 - SS_after / SS_before over the held-out windows, pooled over folds.
@@ -42,7 +43,8 @@ import numpy as np
 from ..errors import InputError
 from .effects import NotApplicable
 from .fitting import (Candidate, Linearized, Problem, _block_ids, cv_score,  # noqa: F401
-                      cv_scores_linear, fit_set, fits_linear, noise_floor)
+                      cv_scores_grid, cv_scores_linear, fit_set, fits_grid, fits_linear,
+                      noise_floor)
 
 SEPARATE_BY = {
     frozenset({"plate_gain", "segment_inertia"}): "a static trial standing on the plates "
@@ -242,6 +244,7 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
     if surr:       # every surrogate at once for the candidates fitted by normal equations
         Ys = np.stack(surr)
         null = list(np.max([cv_scores_linear(P, c, folds, Ys) if fits_linear(c)
+                            else cv_scores_grid(P, c, folds, Ys) if fits_grid(c)
                             else [cv_score(P, [c], folds, Y)[0] for Y in surr] for c in top],
                            axis=0))
     null_level = float(max(null)) if null else 0.0

@@ -554,19 +554,17 @@ def ik_maps(case):
     st = case.kinematic()
     T, K = case.time_s.size, len(fr)
     J = np.zeros((T, 3 * K, pm.nv))
-    A = np.zeros((T, pm.nv, 3 * K))
     for k in range(T):
         pin.computeJointJacobians(pm, data, case.q[k])
         pin.updateFramePlacements(pm, data)
         J[k] = np.concatenate([pin.getFrameJacobian(pm, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
                                for _, fid in fr])
-        ok = st.valid[k, ::3] & (w > 0)
-        if ok.sum() < 3:
-            continue
-        rows = np.flatnonzero(np.repeat(ok, 3))
-        Jk = J[k][rows]
-        Wd = np.repeat(w[ok], 3)
-        A[k][:, rows] = np.linalg.pinv(Jk.T @ (Wd[:, None] * Jk), rcond=1e-9) @ (Jk.T * Wd)
+    # batched over the frames: an unseen marker has weight 0 (no row in J^T W J, a zero column)
+    ok = st.valid[:, ::3] & (w > 0)[None]                              # (T, K)
+    Wd = np.repeat(np.where(ok, w[None], 0.0), 3, axis=1)              # (T, 3 K)
+    JtW = np.swapaxes(J, 1, 2) * Wd[:, None, :]                        # (T, nv, 3 K)
+    A = np.linalg.pinv(JtW @ J, rcond=1e-9) @ JtW
+    A[ok.sum(axis=1) < 3] = 0.0
     case._cache["ikJA"] = (J, A)
     return J, A
 
@@ -578,8 +576,15 @@ def ik_residual_map(case) -> np.ndarray:
     and some on every other keypoint of the bodies IK moved."""
     if "ikP" not in case._cache:
         J, A = ik_maps(case)
-        case._cache["ikP"] = np.eye(J.shape[1])[None] - np.einsum("tij,tjk->tik", J, A)
+        case._cache["ikP"] = np.eye(J.shape[1])[None] - J @ A      # batched matmul (BLAS)
     return case._cache["ikP"]
+
+
+def _offset_basis(P, R):
+    """(3, T, C) residual of a unit body-frame offset per axis: -P_t R_t (P (T, C, 3) the
+    keypoint's columns of :func:`ik_residual_map`, R (T, 3, 3) its body's rotation); a batched
+    matmul, = einsum("tcj,tji->itc", -P, R)."""
+    return np.ascontiguousarray((-(P @ R)).transpose(2, 0, 1))
 
 
 @register_effect
@@ -612,7 +617,7 @@ class KeypointOffsetEffect(Effect):
         k = names.index(self.keypoint)
         R, _ = case.marker_poses()
         P = ik_residual_map(case)[:, :, 3 * k:3 * k + 3]          # (T, C, 3)
-        return k, R[:, k], 3 * len(names), np.einsum("tcj,tji->itc", -P, R[:, k])
+        return k, R[:, k], 3 * len(names), _offset_basis(P, R[:, k])
 
     def contribution(self, prep, x):
         return np.einsum("i,itc->tc", np.asarray(x, float), prep[3])
@@ -659,8 +664,7 @@ class ArmPostureEffect(Effect):
         R, _ = case.marker_poses()
         ks = [names.index(k) for k in self.keypoints]
         P = ik_residual_map(case)
-        B = np.concatenate([np.einsum("tcj,tji->itc", -P[:, :, 3 * k:3 * k + 3], R[:, k])
-                            for k in ks])
+        B = np.concatenate([_offset_basis(P[:, :, 3 * k:3 * k + 3], R[:, k]) for k in ks])
         return ks, R[:, ks], 3 * len(names), B
 
     def basis(self, prep):

@@ -2,9 +2,11 @@
 
 Fits minimise the weighted squared normalized residual after the effect(s), ``r + sum
 contribution``, over chosen frames: bounded linear least squares for linear effects
-(``Effect.basis``), trust-region reflective ``least_squares`` otherwise (Branch, Coleman & Li
-1999), a grid search for 1-parameter grid effects; several effects by block coordinate descent
-(their contributions add). Cross-validation leaves one time window out (blocked CV for
+(``Effect.basis``), projected Gauss-Newton for the others, trust-region reflective
+``least_squares`` where that does not converge (Branch, Coleman & Li 1999), a grid search for
+1-parameter grid effects (refined between grid values in closed form when the contribution is
+interpolated between tabulated rows, ``Effect.grid_axis``); several effects by block
+coordinate descent (their contributions add). Cross-validation leaves one time window out (blocked CV for
 dependent data; Roberts et al. 2017, Ecography 40:913).
 """
 from __future__ import annotations
@@ -12,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares, minimize_scalar
 
 
 @dataclass(frozen=True)
@@ -108,8 +109,12 @@ def _fit_one(P, c, Y, fw, x0=None):
         j = int(np.argmin(vals))
         if not getattr(e, "refine", True):
             return np.array([e.grid[j]])
+        axis = getattr(e, "grid_axis", None)
+        if tab is not None and axis in ("linear", "log"):
+            return np.array([_grid_refine(e.grid, axis, tab, sw, Y, P.scale, vals, j)])
         a, b = e.grid[max(j - 1, 0)], e.grid[min(j + 1, e.grid.size - 1)]
         if b > a:
+            from scipy.optimize import minimize_scalar
             r = minimize_scalar(lambda g: float(np.sum((sw * (Y + P.scale * c.delta([g]))) ** 2)),
                                 bounds=(a, b), method="bounded", options={"xatol": 1e-6 * (b - a)})
             best = r.x if r.fun <= vals[j] else e.grid[j]
@@ -148,9 +153,35 @@ def _fit_one(P, c, Y, fw, x0=None):
     x_gn = _gauss_newton(c, fun, x0, lo, hi, jac=jac)
     if x_gn is not None:
         return x_gn
+    from scipy.optimize import least_squares
     res = least_squares(fun, x0, bounds=(lo, hi), x_scale=np.maximum(hi - lo, 1e-9) / 10,
                         method="trf", max_nfev=200)
     return res.x
+
+
+def _grid_refine(grid, axis, tab, sw, Y, scale, vals, j) -> float:
+    """The exact minimizer over [grid[j-1], grid[j+1]] of the weighted SS of Y + scale *
+    contribution, for a contribution interpolated linearly between the rows of ``tab`` (G, T, C)
+    in the grid's value (``axis`` "linear") or in its logarithm ("log"); ``vals`` (G,) the SS at
+    the grid values, j their argmin. On a segment [u_a, u_b] the residual is (1 - w) Z_a + w Z_b
+    (Z_g = sw (Y + scale tab_g)), its SS a quadratic in w minimized in closed form (no line
+    search: the bounded scalar search it replaces found the same point to its tolerance)."""
+    u = np.log(grid) if axis == "log" else np.asarray(grid, float)
+    best_f, best_u = float(vals[j]), float(u[j])
+    Zj = sw * (Y + scale * tab[j])
+    for i in (j - 1, j + 1):
+        if not 0 <= i < grid.size or u[i] == u[j]:
+            continue
+        Zi = sw * (Y + scale * tab[i])
+        A, C, B = float(vals[j]), float(vals[i]), float(np.sum(Zj * Zi))
+        den = A - 2.0 * B + C                       # |Z_i - Z_j|^2 >= 0
+        if not den > 0:
+            continue
+        w = min(max((A - B) / den, 0.0), 1.0)       # 0 at grid[j], 1 at grid[i]
+        f = A * (1 - w) ** 2 + 2 * B * w * (1 - w) + C * w * w
+        if f < best_f:
+            best_f, best_u = f, float(u[j] + w * (u[i] - u[j]))
+    return float(np.exp(best_u)) if axis == "log" else best_u
 
 
 def _frame_normal(P, c, Y):
@@ -189,15 +220,24 @@ def cv_scores_linear(P, c, folds, Ys) -> np.ndarray:
     """``cv_score(P, [c], folds, Y)[0]`` for every residual Y of ``Ys`` (S, T, C), for a
     candidate fitted by its normal equations (:func:`fits_linear`): the per-frame terms and
     each fold's Gram matrix are shared by all S residuals, the fold systems solved for all of
-    them at once (the null test's surrogates). Same fits and scores as one call per Y."""
+    them at once (the null test's surrogates). The held-out SS after the fit is the quadratic
+    of the normal equations, SS(Y + s off) + 2 x'h + x'Mx with M, h the per-frame terms summed
+    over the held-out frames (the contribution is offset + sum_i x_i B_i): no (S, T, C)
+    residual is formed per fold. Same fits and scores as one call per Y (to rounding)."""
     B, cols = c.basis
     e = c.effect
     lo, hi = e.bounds()
-    Gt = _gram(P, c)["Gt"]
+    Gt = _gram(P, c)["Gt"]                                                 # (T, P, P)
     off = getattr(c, "offset", None)
     Yc = Ys[:, :, cols] + (0.0 if off is None else P.scale[cols] * off[:, cols])
     Hs = np.einsum("itc,stc->sti", B, P.w[:, cols] * P.scale[cols] * Yc)    # (S, T, P)
     S = Ys.shape[0]
+    b_t = _ss_frames(P, Ys)                                                # (S, T)
+    if off is None:
+        q_t = b_t
+    else:                               # per frame SS of Y + s offset over every channel
+        Z = Ys + P.scale * off
+        q_t = np.einsum("stc,stc->st", Z, P.w * Z)
     before, after = np.zeros(S), np.zeros(S)
     for tr, te in folds:
         fw = P.frames(tr).astype(float)
@@ -209,37 +249,91 @@ def cv_scores_linear(P, c, folds, Ys) -> np.ndarray:
             X = np.linalg.lstsq(G, g.T, rcond=None)[0].T
             for k in np.flatnonzero(~(np.all(X >= lo, axis=1) & np.all(X <= hi, axis=1))):
                 X[k] = box_lsq(G, g[k], lo, hi)
-        if isinstance(c, Linearized):
-            D = np.repeat(c.offset[None], S, axis=0)
-            D[:, :, cols] += np.einsum("si,itc->stc", X, B)
-        else:
-            D = np.stack([c.delta(x) for x in X])
-        # channels the candidate leaves unchanged keep their share of SS_before (per channel,
-        # shared by every candidate of the null test); the others are summed afresh
-        bcol = _ss_columns(P, te, Ys)                                      # (S, C)
-        hit = np.flatnonzero(np.any(D != 0, axis=(0, 1)))
-        rest = np.ones(bcol.shape[1], bool)
-        rest[hit] = False
-        wt = P.frames(te).astype(float)[None, :, None] * P.w[None][:, :, hit]
-        before += bcol.sum(axis=1)
-        after += bcol[:, rest].sum(axis=1) + np.sum(
-            wt * (Ys[:, :, hit] + P.scale[hit] * D[:, :, hit]) ** 2, axis=(1, 2))
+        ft = P.frames(te).astype(float)
+        M = np.einsum("t,tij->ij", ft, Gt)
+        h = ft @ Hs                                                        # (S, P)
+        before += b_t @ ft
+        after += q_t @ ft + 2.0 * np.sum(X * h, axis=1) + np.einsum("si,ij,sj->s", X, M, X)
     ok = before > 0
-    return np.where(ok, 1 - after / np.where(ok, before, 1.0), 0.0)
+    return np.where(ok, 1 - np.maximum(after, 0.0) / np.where(ok, before, 1.0), 0.0)
 
 
-def _ss_columns(P, windows, Ys):
-    """(S, C) weighted sums of squares of each residual of Ys (S, T, C) per channel over the
-    frames of ``windows``, cached for the last Ys seen."""
-    cache = P.__dict__.setdefault("_ss_cols", {})
+def fits_grid(c) -> bool:
+    """True when ``c`` is a 1-parameter grid effect whose fit :func:`cv_scores_grid` reproduces
+    from per-frame terms: a tabulated contribution (``grid_table``), the grid optimum kept
+    (``refine`` False) or refined in closed form (``grid_axis``)."""
+    e = c.effect
+    return (not isinstance(c, Linearized) and e.grid is not None and e.n == 1
+            and hasattr(e, "grid_table") and (not getattr(e, "refine", True)
+                                               or getattr(e, "grid_axis", None) in ("linear", "log")))
+
+
+def cv_scores_grid(P, c, folds, Ys) -> np.ndarray:
+    """``cv_score(P, [c], folds, Y)[0]`` for every residual Y of ``Ys`` (S, T, C), for a grid
+    candidate (:func:`fits_grid`): with the contribution interpolated linearly between the
+    tabulated rows R_g, every SS the fit and the score need - at a grid value, between two
+    adjacent ones, on the training or the held-out frames - is a sum over frames of the
+    per-frame terms sum_c w Y², sum_c w s Y R_g, sum_c w s² R_g R_h (h = g, g + 1), computed
+    once for all folds and residuals. Same fits (grid search, closed-form refinement) and
+    scores as one call per Y (to rounding)."""
+    e = c.effect
+    tab = np.asarray(e.grid_table(c.prep), float)                          # (G, T, C)
+    refine = getattr(e, "refine", True)
+    axis = getattr(e, "grid_axis", None)
+    u = np.log(e.grid) if axis == "log" else np.asarray(e.grid, float)
+    sc = P.scale
+    a_t = _ss_frames(P, Ys)                                                # (S, T)
+    c_t = np.einsum("stc,gtc->sgt", P.w * sc * Ys, tab)                    # (S, G, T)
+    ws2 = P.w * sc ** 2
+    d_t = np.einsum("gtc,gtc->gt", tab, ws2 * tab)                         # (G, T)
+    e_t = np.einsum("gtc,gtc->gt", tab[:-1], ws2 * tab[1:])                # (G-1, T)
+    S, G = Ys.shape[0], tab.shape[0]
+    sidx = np.arange(S)
+    before, after = np.zeros(S), np.zeros(S)
+    for tr, te in folds:
+        fw = P.frames(tr).astype(float)
+        a, cg, d, ee = a_t @ fw, c_t @ fw, d_t @ fw, e_t @ fw
+        vals = a[:, None] + 2.0 * cg + d[None]                             # (S, G)
+        j = np.argmin(vals, axis=1)
+        i_best, w_best = j.copy(), np.zeros(S)
+        if refine:
+            f_best = vals[sidx, j]
+            for step in (-1, 1):
+                i = j + step
+                ok = (i >= 0) & (i < G)
+                ic = np.clip(i, 0, G - 1)
+                A, C = vals[sidx, j], vals[sidx, ic]
+                B = a + cg[sidx, j] + cg[sidx, ic] + np.where(
+                    ok, ee[np.clip(np.minimum(j, ic), 0, G - 2)], 0.0)
+                den = A - 2.0 * B + C
+                ok &= (den > 0) & (u[ic] != u[j])
+                w = np.clip((A - B) / np.where(ok, den, 1.0), 0.0, 1.0)
+                f = A * (1 - w) ** 2 + 2 * B * w * (1 - w) + C * w * w
+                better = ok & (f < f_best)
+                f_best = np.where(better, f, f_best)
+                i_best = np.where(better, ic, i_best)
+                w_best = np.where(better, w, w_best)
+        ft = P.frames(te).astype(float)
+        a, cg, d, ee = a_t @ ft, c_t @ ft, d_t @ ft, e_t @ ft
+        cj, ci = cg[sidx, j], cg[sidx, i_best]
+        eji = np.where(i_best != j, ee[np.clip(np.minimum(j, i_best), 0, G - 2)], d[j])
+        w = w_best
+        before += a
+        after += a + 2.0 * ((1 - w) * cj + w * ci) + (1 - w) ** 2 * d[j] \
+            + 2.0 * w * (1 - w) * eji + w * w * d[i_best]
+    ok = before > 0
+    return np.where(ok, 1 - np.maximum(after, 0.0) / np.where(ok, before, 1.0), 0.0)
+
+
+def _ss_frames(P, Ys):
+    """(S, T) weighted sum of squares over the channels of each residual of Ys (S, T, C) per
+    frame, cached for the last Ys seen (shared by the null test's candidates)."""
+    cache = P.__dict__.setdefault("_ss_frames", {})
     if cache.get("Ys") is not Ys:
         cache.clear()
         cache["Ys"] = Ys
-    key = tuple(windows)
-    if key not in cache:
-        wt = P.frames(windows).astype(float)[None, :, None] * P.w[None]
-        cache[key] = np.sum(wt * Ys ** 2, axis=1)
-    return cache[key]
+        cache["b"] = np.einsum("stc,stc->st", Ys, P.w * Ys)
+    return cache["b"]
 
 
 def box_lsq(G, g, lo, hi, iters: int = 50):
@@ -280,11 +374,13 @@ def box_lsq(G, g, lo, hi, iters: int = 50):
     return np.clip(x, lo, hi)
 
 
-def _gauss_newton(c, fun, x0, lo, hi, iters: int = 12, jac=None):
+def _gauss_newton(c, fun, x0, lo, hi, iters: int = 60, jac=None):
     """Projected Gauss-Newton with the effect's Jacobian (``jac``, analytic where the effect has
     one) or a forward-difference one (effects nearly linear in their
     parameters: masses, drag area, tilts, scales): steps clipped to the bounds, halved while the
-    cost does not fall. None when it does not converge (the caller falls back to TRF)."""
+    cost does not fall. None when it does not converge (the caller falls back to TRF). Most fits
+    converge in a few steps; ``iters`` allows the slow ones (a wind's direction and the drag
+    area, ~20-60 steps along their valley) to finish without TRF, at a cost as low or lower."""
     span = np.maximum(hi - lo, 1e-12)
     at_lo, at_hi = lo + 1e-12 * span, hi - 1e-12 * span
     tiny_step, tiny_move = 1e-6 * span, 1e-7 * span
