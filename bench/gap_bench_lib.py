@@ -8,8 +8,10 @@ randomized rig, rates, noise, body and withheld effect; :mod:`skimsk.twin`) with
 ``skimsk gap TRIAL_DIR`` does (:func:`skimsk.gap.cli.run_setup` on the folder: DLT, IK of the
 committed skier, ID with the measured plates, the diagnosis with every registered candidate;
 no setup, default settings); the bench then reads the ``gap_report.json`` it wrote and scores
-it against the truth, read only afterwards. The test of a method against data with a known
-withheld cause is the "twin experiment" of data assimilation (e.g. Kalnay 2003, ch. 5).
+it against the truth, read only afterwards; then (unless ``--no-oracle``) the case's
+identifiability, the withheld effect named (bench/gap_bench_oracle.py). The test of a method
+against data with a known withheld cause is the "twin experiment" of data assimilation (e.g.
+Kalnay 2003, ch. 5).
 """
 from __future__ import annotations
 
@@ -119,8 +121,11 @@ def build_case(family: str, index: int, root, override: dict | None = None,
 
 
 def run_case(args) -> dict:
-    """Draw (redrawing twins that cannot be carved), generate, diagnose and score one case."""
-    family, index, root, keep, reuse = args
+    """Draw (redrawing twins that cannot be carved), generate, diagnose and score one case;
+    with ``oracle`` also its identifiability (bench/gap_bench_oracle.py: the withheld effect
+    named, on the case the chain builds from the same folder; after the scoring)."""
+    family, index, root, keep, reuse, *rest = args
+    with_oracle = bool(rest[0]) if rest else False
     import contextlib
     import io
     from skimsk.twin.truth import truth_toml
@@ -146,27 +151,37 @@ def run_case(args) -> dict:
         row["error"] = f"{type(e).__name__}: {e}"
         row["traceback"] = traceback.format_exc(limit=3)
     row["gap_s"] = round(time.perf_counter() - t1, 1)
+    if with_oracle:
+        from gap_bench_oracle import case_oracle
+        t2 = time.perf_counter()
+        try:
+            row.update(case_oracle(trial, Path(root) / f"{case.name}_oracle"))
+        except Exception as e:           # the oracle's failure leaves the case unknown
+            row.update(identifiable=None, oracle_error=f"{type(e).__name__}: {e}")
+        row["oracle_s"] = round(time.perf_counter() - t2, 1)
     if not (keep or reuse):
         import shutil
         for p in (Path(root) / case.name, Path(root) / f"{case.name}_gap",
-                  Path(root) / "bodies" / case.name):
+                  Path(root) / f"{case.name}_oracle", Path(root) / "bodies" / case.name):
             shutil.rmtree(p, ignore_errors=True)
     return row
 
 
 def run_family(family: str, n: int, root, jobs: int = 2, keep: bool = False,
-               log=print, reuse: bool = False) -> list[dict]:
-    """Cases 0..n-1 of ``family`` over ``jobs`` processes; rows in case order."""
+               log=print, reuse: bool = False, oracle: bool = True) -> list[dict]:
+    """Cases 0..n-1 of ``family`` over ``jobs`` processes; rows in case order. ``oracle``:
+    each case's identifiability too (bench/gap_bench_oracle.py)."""
     root = Path(root) / family
     root.mkdir(parents=True, exist_ok=True)
-    tasks = [(family, i, str(root), keep, reuse) for i in range(n)]
+    tasks = [(family, i, str(root), keep, reuse, oracle) for i in range(n)]
     rows, t0 = [], time.perf_counter()
 
     def done(r):
         rows.append(r)
         ok = "error" if r.get("error") else ("ok" if r["correct"] else "WRONG")
+        idf = {True: "; identifiable", False: "; not identifiable"}.get(r.get("identifiable"), "")
         log(f"  [{family} {len(rows)}/{n}] {r['name']}: {r['verdict']} "
-            f"{','.join(r['selected'][:3]) or '-'} -> {ok} (twin {r['twin_s']} s, gap "
+            f"{','.join(r['selected'][:3]) or '-'} -> {ok}{idf} (twin {r['twin_s']} s, gap "
             f"{r.get('gap_s', 0)} s; {time.perf_counter() - t0:.0f} s so far)")
 
     if jobs > 1:
@@ -196,6 +211,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --work-dir: keep the generated trial folders and reuse those "
                              "whose truth/case.toml matches the draw (a re-run only re-diagnoses)")
     parser.add_argument("--rows", default=None, help="write every case's row here (json)")
+    parser.add_argument("--no-oracle", action="store_true",
+                        help="skip each case's identifiability (the withheld effect named: "
+                             "bench/gap_bench_oracle.py; ~3-5 s of CPU per case)")
 
 
 def run(args) -> int:
@@ -212,7 +230,8 @@ def run(args) -> int:
             print(f"gap-bench: family {fam} (seed {FAMILY_SEED[fam]}), {n} cases, "
                   f"{args.jobs} process(es), trials in {work / fam}", flush=True)
             rows = run_family(fam, n, work, jobs=args.jobs, keep=args.keep,
-                              log=lambda s: print(s, flush=True), reuse=args.reuse)
+                              log=lambda s: print(s, flush=True), reuse=args.reuse,
+                              oracle=not getattr(args, "no_oracle", False))
             summary, table = summarize(rows, fam)
             print(case_lines(rows))
             print(table)

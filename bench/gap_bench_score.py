@@ -237,6 +237,12 @@ def summarize(rows: list[dict], family: str) -> tuple[dict, str]:
                "errors": len(rows) - len(ok),
                "n": {k: sum(r["kind"] == k for r in rows)
                      for k in ("single", "pair", "sub", "null", "unregistered")}}
+    # identifiability (bench/gap_bench_oracle.py): top-1 over the cases whose withheld effect
+    # the data carry, when the rows have the oracle's figures
+    idf = [r for r in sc if r.get("identifiable")]
+    has = any(r.get("identifiable") is not None for r in sc)
+    summary["top1_identifiable"] = mean([r["correct"] for r in idf]) if has else None
+    summary["n_identifiable"] = len(idf) if has else None
     groups: dict = {}
     for r in rows:
         if r["kind"] in ("single", "pair", "sub"):
@@ -248,7 +254,7 @@ def summarize(rows: list[dict], family: str) -> tuple[dict, str]:
         else:
             groups.setdefault(f"unreg:{r['unregistered']}", []).append(r)
     head = (f"{'effect':<26}{'cases':>6}{'top1':>8}{'sub ok':>8}{'param err':>11}"
-            f"{'shrink':>8}{'false':>8}  most often selected instead")
+            f"{'shrink':>8}{'false':>8}{'ident':>7}{'top1|id':>8}  most often selected instead")
     lines = [f"family {family}: {len(rows)} cases", head]
     for k in sorted(groups):
         g = groups[k]
@@ -266,9 +272,26 @@ def summarize(rows: list[dict], family: str) -> tuple[dict, str]:
         so = f"{sum(r['correct'] for r in sub)}/{len(sub)}" if sub else ""
         fa = f"{np.mean([not r['correct'] for r in g]):.2f}" if k.startswith(("null", "unreg")) else ""
         mp, ms = _med(pe), _med(sh)
+        # identifiable (single / pair) out of those with the oracle; nulls: clean ones
+        if k.startswith("null"):
+            on = [r for r in g if r.get("null_clean") is not None]
+            idn = f"{sum(r['null_clean'] for r in on)}/{len(on)}" if on else ""
+            cl = [r for r in on if r["null_clean"]]
+            t1i = f"{np.mean([not r['correct'] for r in cl]):.2f}" if cl else ""
+        else:
+            on = [r for r in lg if r.get("identifiable") is not None]
+            idf = [r for r in on if r["identifiable"]]
+            idn = f"{len(idf)}/{len(on)}" if on else ""
+            t1i = f"{np.mean([r['correct'] for r in idf]):.2f}" if idf else ""
         lines.append(f"{k:<26}{len(g):>6}{t1:>8}{so:>8}"
                      f"{(f'{100 * mp:.1f}%' if mp is not None else ''):>11}"
-                     f"{(f'{100 * ms:.0f}%' if ms is not None else ''):>8}{fa:>8}  {inst}")
+                     f"{(f'{100 * ms:.0f}%' if ms is not None else ''):>8}{fa:>8}{idn:>7}"
+                     f"{t1i:>8}  {inst}")
+    if any(r.get("identifiable") is not None or r.get("null_clean") is not None for r in rows):
+        from gap_bench_oracle import oracle_table       # (imports this module: not at the top)
+        lines += ["(ident: identifiable / with the oracle - nulls: clean / with the oracle; "
+                  "top1|id: top-1 over the identifiable ones - nulls: false alarm on the clean "
+                  "ones)", oracle_table(rows, family)]
     return summary, "\n".join(lines)
 
 
