@@ -32,11 +32,17 @@ TRIAL_DIR`` diagnoses, before any upstream remedy) and on the diagnosis's window
 - ``identifiable`` (the diagnosis's own criterion): every withheld effect is significant as
   the attribution judges a candidate, E > chance_level; for a second effect of the same stage,
   the greedy step's criterion too: it adds at least ``min_explained`` of what the other leaves
-  (E_set - E_other >= min_explained (1 - E_other)) and lowers the BIC.
+  (E_set - E_other >= min_explained (1 - E_other)) and lowers the BIC. ``arm_motion`` is taken
+  by the diagnosis from the video at scale 1 (nothing fitted to the forces): its criterion is
+  the chain's :func:`skimsk.gap.chain.arm_motion_seen` (its ``snr``: the arm keypoints' varying
+  residual over their floor).
 
 Null cases: the same null test under the best candidate's hypothesis (what the diagnosis
-does); a null case is "clean" when no candidate of any stage explains more than that chance
-level (then the data carry no registered effect, and a false alarm is the diagnosis's).
+does); a null case is "clean" when no candidate whose selection would be a false alarm (on
+another body than the model: no body-model finding, as the scoring counts it) explains more
+than that chance level in any stage: then the data carry no registered effect, and a false
+alarm is the diagnosis's. ``oracle_explained`` / ``chance_level`` / ``snr`` of a null row: that
+best candidate's E, the chance level, the stage's gap RMS / noise RMS.
 """
 from __future__ import annotations
 
@@ -202,13 +208,17 @@ def _named_candidates(case, name, truth, stage_name):
     return out, notes
 
 
-def oracle(case, kind: str, true_names, truth: dict, effects=None, **attr_kw) -> dict:
+def oracle(case, kind: str, true_names, truth: dict, effects=None, other_body: bool = False,
+           **attr_kw) -> dict:
     """The identifiability figures of one case (module doc). ``case``: the GapCase the chain
     built; ``kind``: truth/case.toml kind; ``true_names``: the withheld registered effects;
     ``truth``: truth/effects.toml; ``effects``: the registry's effects (default all) for the
-    null test's look-elsewhere candidates; ``attr_kw`` overrides the attribution's defaults."""
+    null test's look-elsewhere candidates; ``other_body``: the skier is another body than the
+    model (a null case's body-model findings are then no false alarm); ``attr_kw`` overrides
+    the attribution's defaults."""
     import warnings
     from skimsk.gap.effects import make_effects
+    from gap_bench_family import BODY_FINDINGS
     kw = {**_attr_defaults(), **attr_kw}
     if effects is None or all(isinstance(e, str) for e in effects):
         effects = make_effects(effects)
@@ -221,6 +231,10 @@ def oracle(case, kind: str, true_names, truth: dict, effects=None, **attr_kw) ->
             cache[name] = _Stage(case, stages[name], effects, kw)
         return cache[name]
 
+    def alarm(c, sn):          # would selecting it be a false alarm on this null case?
+        return not (other_body and (sn != "dynamic" or c.effect.name in BODY_FINDINGS
+                                    or getattr(c.effect, "kind", "load") == "body"))
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         stages = {st.stage: st for st in case.stages()}
@@ -229,12 +243,14 @@ def oracle(case, kind: str, true_names, truth: dict, effects=None, **attr_kw) ->
             for sn in stages:
                 S = stage(sn)
                 E, c = S.ranked[0] if S.ranked else (0.0, None)
+                # the chance level as the diagnosis draws it (under its best candidate)
                 ch = max(S.chance([c], S.fit([c])) if c is not None and E > 0
                          else S.chance([], []), kw["min_explained"])
-                per[sn] = dict(best=None if c is None else c.label, best_explained=float(E),
+                Ea, ca = next(((e, k) for e, k in S.ranked if alarm(k, sn)), (0.0, None))
+                per[sn] = dict(best=None if ca is None else ca.label, best_explained=float(Ea),
                                chance_level=ch, gap_over_noise=S.gap_rms / max(S.noise_rms,
                                                                               1e-300),
-                               significant=bool(E > ch))
+                               significant=bool(Ea > ch))
             out["oracle"] = per
             out["null_clean"] = not any(p["significant"] for p in per.values())
             if per:
@@ -290,12 +306,19 @@ def oracle(case, kind: str, true_names, truth: dict, effects=None, **attr_kw) ->
                 if len(named) > 1:                  # the greedy step's criterion
                     others = [o for o in named if o is not c]
                     E_o = S.cv(others)[0]
-                    added = E_set - E_o
-                    ok = ok and added >= kw["min_explained"] * (1 - E_o) and \
-                        bic_set < S.bic(others, S.fit(others))
+                    added = float(E_set - E_o)
+                    ok = bool(ok and added >= kw["min_explained"] * (1 - E_o)
+                              and bic_set < S.bic(others, S.fit(others)))
+                if n == "arm_motion" and "kinematic" in stages:
+                    # the diagnosis takes the arms' motion from the video (scale 1, nothing
+                    # fitted to the forces): its criterion is that the video shows it
+                    from skimsk.gap.chain import arm_motion_seen
+                    seen, z_arm, _ = arm_motion_seen(case, stages["kinematic"])
+                    ok, snr, at = bool(seen), float(z_arm), "video"
+                    snrs[-1] = snr
                 ident.append(ok)
                 out["oracle"][n] = dict(stage=sn, label=c.label, explained_alone=float(E1),
-                                        explained_added=added, snr=snr, snr_at=at,
+                                        explained_added=added, snr=float(snr), snr_at=at,
                                         identifiable=ok)
             if first is None:
                 first = sn
@@ -354,8 +377,10 @@ def oracle_table(rows, family: str) -> str:
         per = [r.get("oracle", {}).get(n, {}) for r in g]
         snr = [p.get("snr") for p in per if p.get("snr") is not None]
         med = lambda v: f"{np.median(v):.2f}" if v else "-"  # noqa: E731
-        E = [r["oracle_explained"] for r in g if np.isfinite(r.get("oracle_explained", np.nan))]
-        C = [r["chance_level"] for r in g if np.isfinite(r.get("chance_level", np.nan))]
+        # the named set's E and chance level in this effect's own stage
+        st = [r.get("oracle", {}).get(f"stage:{p.get('stage')}", {}) for r, p in zip(g, per)]
+        E = [s["explained"] for s in st if s.get("explained") is not None]
+        C = [s["chance_level"] for s in st if s.get("chance_level") is not None]
         sub = sum(r["kind"] == "sub" for r in g)
         lines.append(f"{n + (f' (+{sub} sub)' if sub else ''):<24}{len(lg):>6}{len(idf):>7}"
                      f"{len(nid):>5}{f(lg):>7}{f(idf):>9}{f(nid):>10}{med(E):>8}{med(C):>12}"
@@ -411,7 +436,8 @@ def case_oracle(trial_dir, work_dir, effects=None) -> dict:
     if tc["kind"] == "unregistered":
         return dict(oracle_explained=float("nan"), oracle_explained_true=float("nan"),
                     chance_level=float("nan"), snr=float("nan"), identifiable=None, oracle={})
-    return oracle(case, tc["kind"], list(tc.get("true", [])), te, effects)
+    return oracle(case, tc["kind"], list(tc.get("true", [])), te, effects,
+                  other_body=bool(tc.get("other_body")))
 
 
 def main(argv=None) -> int:
