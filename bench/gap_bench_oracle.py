@@ -209,13 +209,13 @@ def _named_candidates(case, name, truth, stage_name):
 
 
 def oracle(case, kind: str, true_names, truth: dict, effects=None, other_body: bool = False,
-           **attr_kw) -> dict:
+           only_stages=None, **attr_kw) -> dict:
     """The identifiability figures of one case (module doc). ``case``: the GapCase the chain
     built; ``kind``: truth/case.toml kind; ``true_names``: the withheld registered effects;
     ``truth``: truth/effects.toml; ``effects``: the registry's effects (default all) for the
     null test's look-elsewhere candidates; ``other_body``: the skier is another body than the
-    model (a null case's body-model findings are then no false alarm); ``attr_kw`` overrides
-    the attribution's defaults."""
+    model (a null case's body-model findings are then no false alarm); ``only_stages``: judge
+    a null case on these stages only; ``attr_kw`` overrides the attribution's defaults."""
     import warnings
     from skimsk.gap.effects import make_effects
     from gap_bench_family import BODY_FINDINGS
@@ -241,6 +241,8 @@ def oracle(case, kind: str, true_names, truth: dict, effects=None, other_body: b
         if kind == "null" or not true_names:
             per = {}
             for sn in stages:
+                if only_stages is not None and sn not in only_stages:
+                    continue
                 S = stage(sn)
                 E, c = S.ranked[0] if S.ranked else (0.0, None)
                 # the chance level as the diagnosis draws it (under its best candidate)
@@ -390,6 +392,18 @@ def oracle_table(rows, family: str) -> str:
     lines.append(f"{'all single+pair':<24}{len(lg):>6}{len(idf):>7}{len(lg) - len(idf):>5}"
                  f"{np.mean([r['correct'] for r in lg]) if lg else float('nan'):>7.2f}"
                  f"{np.mean([r['correct'] for r in idf]) if idf else float('nan'):>9.2f}")
+    up = [r for r in lg if r.get("identifiable_upstream") is not None]
+    if up:
+        ui = [r for r in up if r["identifiable_upstream"]]
+        lines.append(f"after the diagnosis's upstream remedies (depends on its upstream "
+                     f"selections): identifiable {len(ui)}/{len(up)}, top1|id "
+                     + (f"{np.mean([r['correct'] for r in ui]):.2f}" if ui else "-"))
+        for n in sorted(groups):
+            g = [r for r in groups[n] if r in up]
+            gi = [r for r in g if r["identifiable_upstream"]]
+            if g:
+                lines.append(f"  {n:<22} identifiable {len(gi)}/{len(g)}  top1|id "
+                             + (f"{np.mean([r['correct'] for r in gi]):.2f}" if gi else "-"))
     subs = [r for r in sc if r["kind"] == "sub"]
     if subs:
         lines.append(f"sub-noise cases: {sum(bool(r.get('identifiable')) for r in subs)}/"
@@ -411,6 +425,11 @@ def oracle_table(rows, family: str) -> str:
         fa = lambda v: f"{np.mean([not r['correct'] for r in v]):.2f}" if v else "-"  # noqa: E731
         lines.append(f"null cases: {len(nulls)}; clean (no candidate above chance) {len(cl)}, "
                      f"false alarm {fa(cl)}; not clean {len(dirty)}, false alarm {fa(dirty)}")
+        nu = [r for r in nulls if r.get("null_clean_upstream") is not None]
+        if nu:
+            cu = [r for r in nu if r["null_clean_upstream"]]
+            lines.append(f"  after the upstream remedies: clean {len(cu)}/{len(nu)}, false alarm "
+                         f"on them {fa(cu)}")
         for lab in [snr_bin(lo + 1e-9) for lo, _ in SNR_BINS]:
             b = [r for r in nulls if snr_bin(r.get("snr")) == lab]
             if b:
@@ -419,10 +438,61 @@ def oracle_table(rows, family: str) -> str:
     return "\n".join(lines)
 
 
-def case_oracle(trial_dir, work_dir, effects=None) -> dict:
+def upstream_cases(case, rep):
+    """(case after the diagnosis's kinematic remedy, case after its kinematic and body remedies)
+    as :func:`skimsk.gap.report.diagnose` built them for its next stages (the chain's links
+    that carry a ``remedy``)."""
+    from skimsk.gap.chain import body_remedy, kinematic_remedy
+    links = {l["stage"]: l for l in rep.chain}
+    kin = case
+    if "remedy" in links.get("kinematic", {}):
+        kin = kinematic_remedy(case, rep.attributions["kinematic"])
+    body = kin
+    if "remedy" in links.get("body", {}):
+        body = body_remedy(kin, rep.attributions["body"]) or kin
+    return kin, body
+
+
+def oracle_upstream(case, kind, true_names, truth, other_body, raw, effects=None) -> dict:
+    """The oracle's dynamic stage after the remedies the diagnosis applied upstream of it (its
+    kinematic findings, e.g. the arms' posture or motion from the video; its body findings,
+    for load-side effects): what the data carry once the diagnosis's upstream stages did their
+    part. This one depends on the upstream selections; :func:`oracle` (``raw``) does not. The
+    kinematic stage's figures are the raw ones. Keys ``*_upstream``."""
+    from skimsk.gap.report import diagnose
+    rep = diagnose(case, effects)
+    kin, body = upstream_cases(case, rep)
+    notes = [l["remedy"] for l in rep.chain if "remedy" in l]
+    out = {"upstream_remedies": notes}
+    if kind == "null" or not true_names:
+        o = oracle(body, "null", [], truth, effects, other_body=other_body,
+                   only_stages=("dynamic",))
+        kin_ok = not (raw.get("oracle", {}).get("kinematic", {}).get("significant", False))
+        out.update(null_clean_upstream=bool(o.get("null_clean")) and kin_ok,
+                   oracle_explained_upstream=o["oracle_explained"],
+                   chance_level_upstream=o["chance_level"])
+        return out
+    dyn = [n for n in true_names if _stage_name(n) == "dynamic"]
+    if not dyn:
+        out.update(identifiable_upstream=raw["identifiable"],
+                   oracle_explained_upstream=raw["oracle_explained"],
+                   chance_level_upstream=raw["chance_level"])
+        return out
+    from skimsk.gap.effects import REGISTRY
+    body_kind = any(getattr(REGISTRY[n], "kind", "load") == "body" for n in dyn)
+    o = oracle(kin if body_kind else body, kind, dyn, truth, effects, other_body=other_body)
+    ok = [bool(o["identifiable"])] + [bool(raw["oracle"].get(n, {}).get("identifiable"))
+                                      for n in true_names if n not in dyn]
+    out.update(identifiable_upstream=all(ok), oracle_explained_upstream=o["oracle_explained"],
+               chance_level_upstream=o["chance_level"],
+               oracle_upstream={n: o["oracle"].get(n) for n in dyn})
+    return out
+
+
+def case_oracle(trial_dir, work_dir, effects=None, upstream: bool = False) -> dict:
     """The oracle of a stored trial folder: its case built as ``skimsk gap TRIAL_DIR`` builds
     it (:func:`skimsk.gap.cli.trial_case`; the twin is not re-run), then :func:`oracle` with the
-    folder's truth."""
+    folder's truth; with ``upstream`` also :func:`oracle_upstream` (one more diagnosis)."""
     import contextlib
     import io
     import warnings
@@ -436,8 +506,14 @@ def case_oracle(trial_dir, work_dir, effects=None) -> dict:
     if tc["kind"] == "unregistered":
         return dict(oracle_explained=float("nan"), oracle_explained_true=float("nan"),
                     chance_level=float("nan"), snr=float("nan"), identifiable=None, oracle={})
-    return oracle(case, tc["kind"], list(tc.get("true", [])), te, effects,
-                  other_body=bool(tc.get("other_body")))
+    other = bool(tc.get("other_body"))
+    out = oracle(case, tc["kind"], list(tc.get("true", [])), te, effects, other_body=other)
+    if upstream:
+        with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()):
+            warnings.simplefilter("ignore")
+            out.update(oracle_upstream(case, tc["kind"], list(tc.get("true", [])), te, other,
+                                       out, effects))
+    return out
 
 
 def main(argv=None) -> int:
@@ -457,6 +533,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rows", default=None)
     ap.add_argument("--match", nargs="*", default=[])
     ap.add_argument("--out", default=None, help="write the merged rows here (json)")
+    ap.add_argument("--upstream", action="store_true",
+                    help="also the oracle after the diagnosis's upstream remedies (one more "
+                         "diagnosis per case)")
     a = ap.parse_args(argv)
     root = Path(a.cases) / a.family
     dirs = sorted(p for p in root.iterdir() if (p / "trial.toml").is_file()
@@ -474,7 +553,7 @@ def main(argv=None) -> int:
                                              true=list(tc.get("true", [])), correct=False,
                                              other_body=bool(tc.get("other_body"))))
             try:
-                r.update(case_oracle(d, Path(tmp) / d.name))
+                r.update(case_oracle(d, Path(tmp) / d.name, upstream=a.upstream))
             except Exception as e:          # reported, and the case counts as unknown
                 r.update(identifiable=None, oracle_error=f"{type(e).__name__}: {e}")
             r["oracle_cpu_s"] = round(time.process_time() - t0, 1)
@@ -482,7 +561,10 @@ def main(argv=None) -> int:
             o = "-" if r.get("identifiable") is None else ("ID " if r["identifiable"] else "not")
             if r["kind"] == "null":
                 o = "clean" if r.get("null_clean") else "dirty"
-            print(f"{d.name[:50]:<51}{o:<6} E {r.get('oracle_explained', np.nan):6.3f} "
+            if "identifiable_upstream" in r or "null_clean_upstream" in r:
+                u = r.get("identifiable_upstream", r.get("null_clean_upstream"))
+                o += "/" + ("y" if u else "n")
+            print(f"{d.name[:50]:<51}{o:<8} E {r.get('oracle_explained', np.nan):6.3f} "
                   f"(true {r.get('oracle_explained_true', np.nan):6.3f}) chance "
                   f"{r.get('chance_level', np.nan):6.3f} snr {r.get('snr', np.nan):7.2f} "
                   f"s4 {'ok' if r.get('correct') else 'BAD'} cpu {r['oracle_cpu_s']}s"

@@ -34,6 +34,12 @@ def test_named_strong_effect_is_identifiable_and_absent_one_is_not(skier):
     # at the true c_dA (no fit) it explains as much as fitted, to the noise's share
     assert abs(o["oracle_explained_true"] - o["oracle_explained"]) < 0.05
     assert o["snr"] > 5
+    # its chance level is the attribution's own null test when the truth ranks first there
+    from skimsk.gap.attribution import attribute
+    from skimsk.gap.effects import make_effects
+    att = attribute(case, case.dynamic(), make_effects(EFFECTS), n_null=9, n_boot=2)
+    assert att.ranked[0].label == "air_drag"
+    assert o["null_level"] == pytest.approx(att.null_level, rel=1e-9, abs=1e-12)
     # the same diagnosis machinery on the null twin (same kinematics and noise, no drag)
     case0, _ = synthetic_case(skier, withheld=None, seed=3, duration_s=3.0)
     o0 = O.oracle(case0, "single", ["air_drag"], {"air_drag": {"cda_m2": 0.0}}, EFFECTS,
