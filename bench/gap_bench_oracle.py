@@ -376,6 +376,7 @@ def oracle_table(rows, family: str) -> str:
         idf = [r for r in lg if r.get("identifiable")]
         nid = [r for r in lg if r.get("identifiable") is False]
         f = lambda v: f"{np.mean([r['correct'] for r in v]):.2f}" if v else "-"  # noqa: E731
+        g = lg                                     # the medians: over single + pair
         per = [r.get("oracle", {}).get(n, {}) for r in g]
         snr = [p.get("snr") for p in per if p.get("snr") is not None]
         med = lambda v: f"{np.median(v):.2f}" if v else "-"  # noqa: E731
@@ -383,7 +384,7 @@ def oracle_table(rows, family: str) -> str:
         st = [r.get("oracle", {}).get(f"stage:{p.get('stage')}", {}) for r, p in zip(g, per)]
         E = [s["explained"] for s in st if s.get("explained") is not None]
         C = [s["chance_level"] for s in st if s.get("chance_level") is not None]
-        sub = sum(r["kind"] == "sub" for r in g)
+        sub = sum(r["kind"] == "sub" for r in groups[n])
         lines.append(f"{n + (f' (+{sub} sub)' if sub else ''):<24}{len(lg):>6}{len(idf):>7}"
                      f"{len(nid):>5}{f(lg):>7}{f(idf):>9}{f(nid):>10}{med(E):>8}{med(C):>12}"
                      f"{med(snr):>9}")
@@ -528,7 +529,7 @@ def main(argv=None) -> int:
     from pathlib import Path
     from gap_bench_score import summarize
     ap = argparse.ArgumentParser(description=main.__doc__)
-    ap.add_argument("cases")
+    ap.add_argument("cases", nargs="?", default=None)
     ap.add_argument("--family", choices=("dev", "test"), required=True)
     ap.add_argument("--rows", default=None)
     ap.add_argument("--match", nargs="*", default=[])
@@ -536,7 +537,24 @@ def main(argv=None) -> int:
     ap.add_argument("--upstream", action="store_true",
                     help="also the oracle after the diagnosis's upstream remedies (one more "
                          "diagnosis per case)")
+    ap.add_argument("--from", dest="from_json", default=None,
+                    help="print the tables of rows written before with --out (no case is run)")
     a = ap.parse_args(argv)
+    if a.from_json:
+        rows = json.loads(Path(a.from_json).read_text())
+        rows = [r for r in rows if r.get("family", a.family) == a.family
+                and (not a.match or any(m in r["name"] for m in a.match))]
+        for r in rows:
+            for k in ("identifiable", "identifiable_upstream", "null_clean",
+                      "null_clean_upstream"):
+                if isinstance(r.get(k), str):          # json default=str of numpy bools
+                    r[k] = r[k] == "True"
+        print(oracle_table(rows, a.family))
+        s, _ = summarize(rows, a.family)
+        print(json.dumps(s))
+        return 0
+    if a.cases is None:
+        ap.error("CASES is needed unless --from is given")
     root = Path(a.cases) / a.family
     dirs = sorted(p for p in root.iterdir() if (p / "trial.toml").is_file()
                   and (not a.match or any(m in p.name for m in a.match)))
