@@ -23,7 +23,11 @@ TRIAL_DIR`` diagnoses, before any upstream remedy) and on the diagnosis's window
   surrogates of the residual the fitted named set leaves (Theiler et al. 1992), scored by the
   stage's 8 best-ranked candidates and by the named set itself (linearized about their fits, as
   the attribution does); the largest E (``null_level``), and at least ``min_explained``
-  (the attribution's threshold ``max(null_level, min_explained)``).
+  (the attribution's threshold ``max(null_level, min_explained)``). ``chance_own``: the named
+  set's own largest E on the same surrogates (and at least ``min_explained``): the chance level
+  of a test told which effect to look for; ``identifiable_own`` (E > chance_own in every stage
+  of a withheld effect) is the weaker claim: the data carry the effect for someone who knows
+  what to look for.
 - ``snr``: the effect's signature at its true parameters (its change of the stage's residual;
   at the fitted ones where the true ones cannot be taken) over the stage's noise floors: the
   norm over the channels of (RMS over the fit frames / the channel's floor), as the chain's
@@ -158,10 +162,12 @@ class _Stage:
         f = np.where(self.nf > 0, self.nf, np.inf)
         return float(np.sqrt(np.sum((rms / f) ** 2)))
 
-    def chance(self, named, xs):
+    def chance(self, named, xs, own: bool = False):
         """The null test under the hypothesis ``named`` (fitted at ``xs``): the largest held-out
         E of the stage's top candidates and of the named set on phase-randomized surrogates of
-        the residual the named set leaves (the attribution's surrogates and linearization)."""
+        the residual the named set leaves (the attribution's surrogates and linearization).
+        ``own``: also (second value) the named set's own largest E on them (no look-elsewhere:
+        the chance level of a test told which effect to look for)."""
         from skimsk.gap.attribution import surrogate
         from skimsk.gap.fitting import Linearized, cv_scores_linear, fits_linear
         P, kw = self.P, self.kw
@@ -169,7 +175,7 @@ class _Stage:
         Yn = P.resid(named, xs) if named else P.Y
         surr = [surrogate(Yn, P.w, rng) for _ in range(kw["n_null"])]
         if not surr:
-            return 0.0
+            return (0.0, float("nan")) if own else 0.0
         lin = lambda c, x: c if c.effect.grid is not None else Linearized(c, x)  # noqa: E731
         top = []
         for _, c in self.ranked[:kw["null_top"]]:
@@ -183,7 +189,10 @@ class _Stage:
                 best.append(float(np.max(cv_scores_linear(P, ln[0], self.folds, Ys))))
             else:
                 best.append(max(self.cv(ln, Y)[0] for Y in surr))
-        return float(max(best))
+        level = float(max(best))
+        if own:
+            return level, (float(best[-1]) if named else float("nan"))
+        return level
 
 
 def _named_candidates(case, name, truth, stage_name):
@@ -264,7 +273,7 @@ def oracle(case, kind: str, true_names, truth: dict, effects=None, other_body: b
         for n in true_names:
             sn = _stage_name(n)
             by_stage.setdefault(sn, []).append(n)
-        ident, snrs, first = [], [], None
+        ident, snrs, first, own_ok = [], [], None, []
         for sn, names in by_stage.items():
             if sn not in stages:
                 for n in names:
@@ -289,8 +298,10 @@ def oracle(case, kind: str, true_names, truth: dict, effects=None, other_body: b
             named = [c for _, c in chosen.values()]
             E_set = S.cv(named)[0]
             xs = S.fit(named)
-            null_level = S.chance(named, xs)
+            null_level, own_level = S.chance(named, xs, own=True)
             ch = max(null_level, kw["min_explained"])
+            ch_own = max(own_level, kw["min_explained"])
+            own_ok.append(bool(E_set > ch_own) and len(chosen) == len(names))
             xt = [true_x(c.effect, n, truth, case) for n, (_, c) in chosen.items()]
             E_true = float("nan")
             if all(x is not None for x in xt):
@@ -325,13 +336,15 @@ def oracle(case, kind: str, true_names, truth: dict, effects=None, other_body: b
             if first is None:
                 first = sn
                 out.update(oracle_explained=float(E_set), oracle_explained_true=E_true,
-                           chance_level=ch, null_level=null_level,
+                           chance_level=ch, null_level=null_level, chance_own=ch_own,
                            gap_over_noise=S.gap_rms / max(S.noise_rms, 1e-300),
                            noise_fraction=min((S.noise_rms / max(S.gap_rms, 1e-300)) ** 2, 1.0))
             out["oracle"][f"stage:{sn}"] = dict(explained=float(E_set), explained_true=E_true,
-                                                chance_level=ch, labels=[c.label for c in named])
+                                                chance_level=ch, chance_own=ch_own,
+                                                labels=[c.label for c in named])
         out["snr"] = float(min(snrs)) if snrs else float("nan")
         out["identifiable"] = bool(ident) and all(ident)
+        out["identifiable_own"] = bool(own_ok) and all(own_ok) and len(own_ok) == len(by_stage)
     return out
 
 
@@ -365,7 +378,7 @@ def oracle_table(rows, family: str) -> str:
         return f"family {family}: no oracle figures"
     lines = [f"family {family}: identifiability (named truth vs the null test's chance level)",
              f"{'effect':<24}{'cases':>6}{'ident':>7}{'not':>5}{'top1':>7}{'top1|id':>9}"
-             f"{'top1|not':>10}{'med E':>8}{'med chance':>12}{'med snr':>9}"]
+             f"{'top1|not':>10}{'med E':>8}{'med chance':>12}{'med snr':>9}{'own':>5}"]
     groups = {}
     for r in sc:
         for n in r["true"]:
@@ -385,14 +398,18 @@ def oracle_table(rows, family: str) -> str:
         E = [s["explained"] for s in st if s.get("explained") is not None]
         C = [s["chance_level"] for s in st if s.get("chance_level") is not None]
         sub = sum(r["kind"] == "sub" for r in groups[n])
+        own = sum(bool(r.get("identifiable_own")) for r in lg)
         lines.append(f"{n + (f' (+{sub} sub)' if sub else ''):<24}{len(lg):>6}{len(idf):>7}"
                      f"{len(nid):>5}{f(lg):>7}{f(idf):>9}{f(nid):>10}{med(E):>8}{med(C):>12}"
-                     f"{med(snr):>9}")
+                     f"{med(snr):>9}{own:>5}")
     lg = [r for r in sc if r["kind"] in ("single", "pair")]
     idf = [r for r in lg if r.get("identifiable")]
     lines.append(f"{'all single+pair':<24}{len(lg):>6}{len(idf):>7}{len(lg) - len(idf):>5}"
                  f"{np.mean([r['correct'] for r in lg]) if lg else float('nan'):>7.2f}"
-                 f"{np.mean([r['correct'] for r in idf]) if idf else float('nan'):>9.2f}")
+                 f"{np.mean([r['correct'] for r in idf]) if idf else float('nan'):>9.2f}"
+                 f"{' ' * 39}{sum(bool(r.get('identifiable_own')) for r in lg):>5}")
+    lines.append("(ident: E > the null test's chance level, the diagnosis's criterion; own: E > "
+                 "the named set's own chance level, no look-elsewhere - the weaker claim)")
     up = [r for r in lg if r.get("identifiable_upstream") is not None]
     if up:
         ui = [r for r in up if r["identifiable_upstream"]]
@@ -576,6 +593,8 @@ def main(argv=None) -> int:
                 r.update(identifiable=None, oracle_error=f"{type(e).__name__}: {e}")
             r["oracle_cpu_s"] = round(time.process_time() - t0, 1)
             rows.append(r)
+            if a.out:                      # after every case: a long run keeps what it did
+                Path(a.out).write_text(json.dumps(rows, indent=1, default=str))
             o = "-" if r.get("identifiable") is None else ("ID " if r["identifiable"] else "not")
             if r["kind"] == "null":
                 o = "clean" if r.get("null_clean") else "dirty"
