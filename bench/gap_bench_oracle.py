@@ -377,39 +377,42 @@ def oracle_table(rows, family: str) -> str:
                                                                  if r["kind"] == "null"]):
         return f"family {family}: no oracle figures"
     lines = [f"family {family}: identifiability (named truth vs the null test's chance level)",
-             f"{'effect':<24}{'cases':>6}{'ident':>7}{'not':>5}{'top1':>7}{'top1|id':>9}"
+             f"{'effect':<24}{'cases':>6}{'eff id':>7}{'case id':>8}{'top1':>7}{'top1|id':>9}"
              f"{'top1|not':>10}{'med E':>8}{'med chance':>12}{'med snr':>9}{'own':>5}"]
     groups = {}
     for r in sc:
         for n in r["true"]:
             groups.setdefault(n, []).append(r)
     for n in sorted(groups):
-        g = groups[n]
-        lg = [r for r in g if r["kind"] in ("single", "pair")]
+        lg = [r for r in groups[n] if r["kind"] in ("single", "pair")]
         idf = [r for r in lg if r.get("identifiable")]
         nid = [r for r in lg if r.get("identifiable") is False]
         f = lambda v: f"{np.mean([r['correct'] for r in v]):.2f}" if v else "-"  # noqa: E731
-        g = lg                                     # the medians: over single + pair
-        per = [r.get("oracle", {}).get(n, {}) for r in g]
+        per = [r.get("oracle", {}).get(n, {}) for r in lg]
+        eff_id = sum(bool(p.get("identifiable")) for p in per)
         snr = [p.get("snr") for p in per if p.get("snr") is not None]
         med = lambda v: f"{np.median(v):.2f}" if v else "-"  # noqa: E731
         # the named set's E and chance level in this effect's own stage
-        st = [r.get("oracle", {}).get(f"stage:{p.get('stage')}", {}) for r, p in zip(g, per)]
+        st = [r.get("oracle", {}).get(f"stage:{p.get('stage')}", {}) for r, p in zip(lg, per)]
         E = [s["explained"] for s in st if s.get("explained") is not None]
         C = [s["chance_level"] for s in st if s.get("chance_level") is not None]
         sub = sum(r["kind"] == "sub" for r in groups[n])
         own = sum(bool(r.get("identifiable_own")) for r in lg)
-        lines.append(f"{n + (f' (+{sub} sub)' if sub else ''):<24}{len(lg):>6}{len(idf):>7}"
-                     f"{len(nid):>5}{f(lg):>7}{f(idf):>9}{f(nid):>10}{med(E):>8}{med(C):>12}"
+        lines.append(f"{n + (f' (+{sub} sub)' if sub else ''):<24}{len(lg):>6}{eff_id:>7}"
+                     f"{len(idf):>8}{f(lg):>7}{f(idf):>9}{f(nid):>10}{med(E):>8}{med(C):>12}"
                      f"{med(snr):>9}{own:>5}")
     lg = [r for r in sc if r["kind"] in ("single", "pair")]
     idf = [r for r in lg if r.get("identifiable")]
-    lines.append(f"{'all single+pair':<24}{len(lg):>6}{len(idf):>7}{len(lg) - len(idf):>5}"
+    nid = [r for r in lg if r.get("identifiable") is False]
+    lines.append(f"{'all single+pair':<24}{len(lg):>6}{'':>7}{len(idf):>8}"
                  f"{np.mean([r['correct'] for r in lg]) if lg else float('nan'):>7.2f}"
                  f"{np.mean([r['correct'] for r in idf]) if idf else float('nan'):>9.2f}"
-                 f"{' ' * 39}{sum(bool(r.get('identifiable_own')) for r in lg):>5}")
-    lines.append("(ident: E > the null test's chance level, the diagnosis's criterion; own: E > "
-                 "the named set's own chance level, no look-elsewhere - the weaker claim)")
+                 f"{np.mean([r['correct'] for r in nid]) if nid else float('nan'):>10.2f}"
+                 f"{' ' * 29}{sum(bool(r.get('identifiable_own')) for r in lg):>5}")
+    lines.append("(eff id: this effect identifiable - E > the null test's chance level, the "
+                 "diagnosis's criterion; case id: every withheld effect of the case is, top1|id "
+                 "over those; own: cases whose named set beats its own chance level, no "
+                 "look-elsewhere - the weaker claim)")
     up = [r for r in lg if r.get("identifiable_upstream") is not None]
     if up:
         ui = [r for r in up if r["identifiable_upstream"]]
