@@ -56,6 +56,7 @@ import numpy as np
 
 from gap_bench_score import key, true_key
 
+KINEMATIC_FOUND = ("keypoint_offset", "arm_motion")   # what the chain finds at its kinematic stage
 SNR_BINS = ((0.0, 2.0), (2.0, 5.0), (5.0, 10.0), (10.0, np.inf))
 
 
@@ -479,7 +480,8 @@ def oracle_upstream(case, kind, true_names, truth, other_body, raw, effects=None
     kinematic findings, e.g. the arms' posture or motion from the video; its body findings,
     for load-side effects): what the data carry once the diagnosis's upstream stages did their
     part. This one depends on the upstream selections; :func:`oracle` (``raw``) does not. The
-    kinematic stage's figures are the raw ones. Keys ``*_upstream``."""
+    kinematic stage's findings (:data:`KINEMATIC_FOUND`) keep their raw figures. Keys
+    ``*_upstream``."""
     from skimsk.gap.report import diagnose
     rep = diagnose(case, effects)
     kin, body = upstream_cases(case, rep)
@@ -493,7 +495,9 @@ def oracle_upstream(case, kind, true_names, truth, other_body, raw, effects=None
                    oracle_explained_upstream=o["oracle_explained"],
                    chance_level_upstream=o["chance_level"])
         return out
-    dyn = [n for n in true_names if _stage_name(n) == "dynamic"]
+    # the kinematic stage's own findings (a keypoint's offset, the arms' motion from the video)
+    # are removed by its remedy: their figures are the raw ones
+    dyn = [n for n in true_names if _stage_name(n) == "dynamic" and n not in KINEMATIC_FOUND]
     if not dyn:
         out.update(identifiable_upstream=raw["identifiable"],
                    oracle_explained_upstream=raw["oracle_explained"],
