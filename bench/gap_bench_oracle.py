@@ -536,8 +536,11 @@ def case_oracle(trial_dir, work_dir, effects=None, upstream: bool = False) -> di
     if upstream:
         with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()):
             warnings.simplefilter("ignore")
-            out.update(oracle_upstream(case, tc["kind"], list(tc.get("true", [])), te, other,
-                                       out, effects))
+            try:
+                out.update(oracle_upstream(case, tc["kind"], list(tc.get("true", [])), te,
+                                           other, out, effects))
+            except Exception as e:     # the raw figures stand; the upstream ones are unknown
+                out["upstream_error"] = f"{type(e).__name__}: {e}"
     return out
 
 
