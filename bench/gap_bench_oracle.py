@@ -219,13 +219,15 @@ def _named_candidates(case, name, truth, stage_name):
 
 
 def oracle(case, kind: str, true_names, truth: dict, effects=None, other_body: bool = False,
-           only_stages=None, **attr_kw) -> dict:
+           only_stages=None, nuisance: bool = False, **attr_kw) -> dict:
     """The identifiability figures of one case (module doc). ``case``: the GapCase the chain
     built; ``kind``: truth/case.toml kind; ``true_names``: the withheld registered effects;
     ``truth``: truth/effects.toml; ``effects``: the registry's effects (default all) for the
     null test's look-elsewhere candidates; ``other_body``: the skier is another body than the
     model (a null case's body-model findings are then no false alarm); ``only_stages``: judge
-    a null case on these stages only; ``attr_kw`` overrides the attribution's defaults."""
+    a null case on these stages only; ``nuisance``: the dynamic stage's named set also holds
+    the best body-kind candidate (a stand-in for another body's mismatch; each withheld effect
+    is then judged by what it adds to it); ``attr_kw`` overrides the attribution's defaults."""
     import warnings
     from skimsk.gap.effects import make_effects
     from gap_bench_family import BODY_FINDINGS
@@ -297,6 +299,14 @@ def oracle(case, kind: str, true_names, truth: dict, effects=None, other_body: b
             if not chosen:
                 continue
             named = [c for _, c in chosen.values()]
+            if nuisance and sn == "dynamic":
+                # the body-model stand-in the diagnosis may fit beside a load-side effect on
+                # another body: the best body-kind candidate of the stage (not the truth's)
+                nu = next((k for e, k in S.ranked if e > 0 and k.effect.name not in names
+                           and getattr(k.effect, "kind", "load") == "body"), None)
+                if nu is not None:
+                    named = named + [nu]
+                    out["nuisance"] = nu.label
             E_set = S.cv(named)[0]
             xs = S.fit(named)
             null_level, own_level = S.chance(named, xs, own=True)
@@ -306,7 +316,7 @@ def oracle(case, kind: str, true_names, truth: dict, effects=None, other_body: b
             xt = [true_x(c.effect, n, truth, case) for n, (_, c) in chosen.items()]
             E_true = float("nan")
             if all(x is not None for x in xt):
-                R = S.P.resid(named, xt)
+                R = S.P.resid(named[:len(xt)], xt)
                 E_true = 1.0 - S.P.ss(R, S.fw) / max(S.ss0, 1e-300)
             bic_set = S.bic(named, xs)
             for i, (n, (E1, c)) in enumerate(chosen.items()):
@@ -426,6 +436,13 @@ def oracle_table(rows, family: str) -> str:
             if g:
                 lines.append(f"  {n:<22} identifiable {len(gi)}/{len(g)}  top1|id "
                              + (f"{np.mean([r['correct'] for r in gi]):.2f}" if gi else "-"))
+    nz = [r for r in lg if r.get("identifiable_nuisance") is not None]
+    if nz:
+        zi = [r for r in nz if r["identifiable_nuisance"]]
+        lines.append(f"another body, the best body-kind candidate named beside the truth: "
+                     f"identifiable {len(zi)}/{len(nz)} (raw "
+                     f"{sum(bool(r['identifiable']) for r in nz)}/{len(nz)}), top1|id " + (f"{np.mean([r['correct'] for r in zi]):.2f}"
+                                                if zi else "-"))
     subs = [r for r in sc if r["kind"] == "sub"]
     if subs:
         lines.append(f"sub-noise cases: {sum(bool(r.get('identifiable')) for r in subs)}/"
@@ -514,7 +531,8 @@ def oracle_upstream(case, kind, true_names, truth, other_body, raw, effects=None
     return out
 
 
-def case_oracle(trial_dir, work_dir, effects=None, upstream: bool = False) -> dict:
+def case_oracle(trial_dir, work_dir, effects=None, upstream: bool = False,
+                nuisance: bool = False) -> dict:
     """The oracle of a stored trial folder: its case built as ``skimsk gap TRIAL_DIR`` builds
     it (:func:`skimsk.gap.cli.trial_case`; the twin is not re-run), then :func:`oracle` with the
     folder's truth; with ``upstream`` also :func:`oracle_upstream` (one more diagnosis)."""
@@ -533,6 +551,12 @@ def case_oracle(trial_dir, work_dir, effects=None, upstream: bool = False) -> di
                     chance_level=float("nan"), snr=float("nan"), identifiable=None, oracle={})
     other = bool(tc.get("other_body"))
     out = oracle(case, tc["kind"], list(tc.get("true", [])), te, effects, other_body=other)
+    if nuisance and other and tc["kind"] != "null":
+        o = oracle(case, tc["kind"], list(tc.get("true", [])), te, effects, other_body=other,
+                   nuisance=True)
+        out.update(identifiable_nuisance=o["identifiable"], nuisance=o.get("nuisance"),
+                   oracle_explained_nuisance=o["oracle_explained"],
+                   chance_level_nuisance=o["chance_level"], oracle_nuisance=o["oracle"])
     if upstream:
         with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()):
             warnings.simplefilter("ignore")
@@ -561,6 +585,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rows", default=None)
     ap.add_argument("--match", nargs="*", default=[])
     ap.add_argument("--out", default=None, help="write the merged rows here (json)")
+    ap.add_argument("--nuisance", action="store_true",
+                    help="on another body than the model: also the oracle with the best "
+                         "body-kind candidate named beside the truth")
     ap.add_argument("--upstream", action="store_true",
                     help="also the oracle after the diagnosis's upstream remedies (one more "
                          "diagnosis per case)")
@@ -598,7 +625,8 @@ def main(argv=None) -> int:
                                              true=list(tc.get("true", [])), correct=False,
                                              other_body=bool(tc.get("other_body"))))
             try:
-                r.update(case_oracle(d, Path(tmp) / d.name, upstream=a.upstream))
+                r.update(case_oracle(d, Path(tmp) / d.name, upstream=a.upstream,
+                                     nuisance=a.nuisance))
             except Exception as e:          # reported, and the case counts as unknown
                 r.update(identifiable=None, oracle_error=f"{type(e).__name__}: {e}")
             r["oracle_cpu_s"] = round(time.process_time() - t0, 1)
@@ -608,6 +636,8 @@ def main(argv=None) -> int:
             o = "-" if r.get("identifiable") is None else ("ID " if r["identifiable"] else "not")
             if r["kind"] == "null":
                 o = "clean" if r.get("null_clean") else "dirty"
+            if "identifiable_nuisance" in r:
+                o += "/" + ("N" if r["identifiable_nuisance"] else "-")
             if "identifiable_upstream" in r or "null_clean_upstream" in r:
                 u = r.get("identifiable_upstream", r.get("null_clean_upstream"))
                 o += "/" + ("y" if u else "n")
