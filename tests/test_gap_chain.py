@@ -166,10 +166,11 @@ def test_gravity_tilt_on_a_surveyed_site_is_no_explanation(skier):
 
 def test_unmeasured_ski_with_a_time_varying_share(skier):
     """One plate; the left ski carries a share that follows the turn, 1/2 where the COM path is
-    straight and 0.5 -+ 0.35 at its sharpest (curvature by finite differences of the COM path,
-    force at the left binding): a time-varying share is selected over the constant share, its
-    share course within 0.05 of the truth over the windows and its line of action within 2 cm
-    of the binding."""
+    straight and 0.5 -+ 0.35 at its sharpest (curvature by finite differences of the COM path),
+    at a centre of pressure that moves along the ski's base (20 cm fore and aft, 1.5 cm beside
+    its centre line): a time-varying share is selected over the constant share, its share
+    course within 0.05 of the truth over the windows, the centre of pressure the moment balance
+    asks of the ski within 2 cm of the truth's, and no moment axis made worse held out."""
     import pinocchio as pin
     from skimsk.gap.cli import _plate_load
     from skimsk.trial import ForcePlate
@@ -184,11 +185,13 @@ def test_unmeasured_ski_with_a_time_varying_share(skier):
         np.hypot(vc[:, 0], vc[:, 1]) ** 3, 1e-6)
     kap = np.convolve(np.pad(kap, 5, mode="edge"), np.ones(11) / 11, mode="valid")
     share = 0.5 - 0.35 * kap / np.max(np.abs(kap))
+    cop = np.c_[-0.1 + 0.2 * np.sin(2 * np.pi * (t - t[0]) / (t[-1] - t[0])),
+                np.full(t.size, 0.015), np.zeros(t.size)]            # ski frame, on the base
     wr = np.empty((t.size, 6))
     for k in range(t.size):
         pin.framesForwardKinematics(pm, data, base.q[k])
         Xr = data.oMf[pm.getFrameId("ski_r")] * plate0.placement
-        pl = data.oMf[pm.getFrameId("binding_l")].translation
+        pl = data.oMf[pm.getFrameId("ski_l")].act(cop[k])
         F_out, F_in = (1 - share[k]) * W[k, :3], share[k] * W[k, :3]
         M_r = W[k, 3:] - np.cross(Xr.translation, F_out) - np.cross(pl, F_in)
         wr[k, :3], wr[k, 3:] = Xr.rotation.T @ F_out, Xr.rotation.T @ M_r
@@ -204,23 +207,17 @@ def test_unmeasured_ski_with_a_time_varying_share(skier):
     const = next(e for e in rep.effects if e["label"] == "inner_ski_share")
     assert free["cv_explained"] > const["cv_explained"] + 0.05
     eff = InnerSkiShareEffect(free["params"]["variant"])
-    eff.prepare(case)
-    w = eff.share_course(np.concatenate([free["params"]["w"], free["params"]["cop_m"]]))
+    prep = eff.prepare(case)
+    w = eff.share_course(free["params"]["w"])
     inside = _window_span(case)
     assert np.sqrt(np.mean((w - share)[inside] ** 2)) < 0.05
-    # the plate's centre of pressure mirrored is the reference; the truth acts at the binding
-    p_ref, E, _ = eff._geometry(case)
-    p_fit = p_ref + np.einsum("k,ktc->tc", np.asarray(free["params"]["cop_m"]), E)
-    data = pm.createData()
-    pb = np.empty_like(p_fit)
-    for k in range(t.size):
-        pin.framesForwardKinematics(pm, data, base.q[k])
-        pb[k] = data.oMf[pm.getFrameId("binding_l")].translation
-    # only the offset across the force's line matters (a point along it makes the same moment)
-    u = W[:, :3] / np.linalg.norm(W[:, :3], axis=1)[:, None]
-    dp = p_fit - pb
-    dp -= np.sum(dp * u, axis=1)[:, None] * u
-    assert np.median(np.linalg.norm(dp, axis=1)) < 0.02
+    F, _, cop_fit, _, _ = eff.loads(prep, free["params"]["w"])
+    loaded = inside & (np.linalg.norm(F, axis=1) > 0.1 * case.body_weight_N)
+    assert np.median(np.abs(cop_fit[loaded, 0] - cop[loaded, 0])) < 0.02
+    moments = [a for a in rep.selected["per_axis"] if a["channel"].startswith("M")]
+    assert len(moments) == 3
+    assert all(a["rms_after"] < a["rms_before"] for a in moments)
+    assert not rep.selected.get("worsened")
 
 
 def test_plates_and_coordinates_see_the_same_ends():

@@ -1,5 +1,4 @@
-"""The load-side effects' building blocks against analytic cases: the measured ski's centre of
-pressure from a plate wrench, the turn phase of a circular COM path, the B-spline basis of the
+"""The load-side effects' building blocks against analytic cases: the B-spline basis of the
 free share course, and a remedy judged per axis (issue 13 items 5 and 7)."""
 from __future__ import annotations
 
@@ -8,36 +7,8 @@ import pinocchio as pin
 import pytest
 
 from skimsk.dynamics.loads import PlateForce
-from skimsk.gap.effects_loads import _bspline_basis, measured_line_point
+from skimsk.gap.effects_loads import _bspline_basis
 from skimsk.gap.report import _judged_per_axis
-
-
-class _Case:
-    body_weight_N = 700.0
-
-
-def _plate(p_plate, R, t0, F):
-    T = F.shape[0]
-    M = np.cross(np.repeat(np.asarray(p_plate)[None], T, 0), F)     # moment about the origin
-    return PlateForce("ski_r", pin.SE3(R, np.asarray(t0, float)), np.linspace(0, 1, T), F, M)
-
-
-def test_centre_of_pressure_from_the_plate_wrench():
-    """A force through a point 12 cm behind and 1 cm beside the plate origin, on the plate's
-    surface: the point of its line of action nearest the origin is that point (the force is
-    normal to the plate), returned in the ski's frame; the normal axis is the force's."""
-    rng = np.random.default_rng(3)
-    T = 50
-    F = np.zeros((T, 3))
-    F[:, 2] = rng.uniform(300.0, 900.0, T)            # along the plate's z (away from the snow)
-    R = pin.rpy.rpyToMatrix(0.0, 0.0, 0.0)
-    c, (fore, lat, normal) = measured_line_point(_Case(), _plate([-0.12, 0.01, 0.0], R,
-                                                                 [0.1, 0.0, 0.02], F))
-    assert (fore, lat, normal) == (0, 1, 2)
-    assert np.allclose(c, [0.1 - 0.12, 0.01, 0.02], atol=1e-9)
-    # a line of action 40 cm beside the plate is not under it: the plate origin instead
-    c2, _ = measured_line_point(_Case(), _plate([0.0, 0.4, 0.0], R, [0.1, 0.0, 0.02], F))
-    assert np.allclose(c2, [0.1, 0.0, 0.02])
 
 
 def test_bspline_basis_is_a_partition_of_unity():

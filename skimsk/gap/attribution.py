@@ -271,20 +271,28 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
         if clean:
             sel = clean[:1]
     E_sel = fits[sel[0]].cv_explained if sel else 0.0
+    span = _span_groups(P, cands, fits, sel, sw, nrm)
     while sel and len(sel) < max_combo and (1.0 - E_sel) * gap_rms ** 2 > (1.5 * noise_rms) ** 2:
         # screen every candidate on what the selection leaves (a second effect may explain
         # little of the raw gap but much of the remainder), then score the best few jointly
         scs = [cands[j] for j in sel]
         R = P.resid(scs, fit_all(scs))
+        # a selected effect with a free course (``absorbs``: the unmeasured ski) takes up the part
+        # of another effect's signature that lies in its span, so what it leaves shows little of
+        # that effect: the others are screened fitted jointly with the selection
+        joint = any(getattr(c.effect, "absorbs", False) for c in scs)
         screen = []
         for i in range(len(fits)):
             # (a candidate's own flags come from its fit to the raw gap, where a partner of a
             # dominant effect often sits at a bound: it is judged by its flags in the joint fit)
             if i in sel or fits[i].name in {fits[j].name for j in sel} or any(
                     abs(float(gram[i, j])) / max(nrm[i] * nrm[j], 1e-300) >= 0.9
-                    for j in sel):
+                    for j in sel) or span.get(i, 0.0) >= 0.9 ** 2:
                 continue
-            screen.append((cv_score(P, [cands[i]], folds, R)[0], i))
+            if joint:      # jointly with the selection: what it adds to the selection's E
+                screen.append((cv(scs + [cands[i]])[0] - E_sel, i))
+            else:
+                screen.append((cv_score(P, [cands[i]], folds, R)[0], i))
         pool = [i for E, i in sorted(screen, reverse=True)[:n_screen] if E > 0]
         best = None
         worse_now = {w["channel"] for w in _worsened(P, stage, scs, folds, nf)}
@@ -374,6 +382,35 @@ def attribute(case, stage, effects, *, train=None, test=None, max_combo: int = 3
     return Attribution(stage.stage, verdict, reason, fits, [fits[j].label for j in sel],
                        combined, null_level, noise_rms, gap_rms, skipped, folds, test, after,
                        [cands[j].effect for j in sel], tuple(kinds or ()), nf)
+
+
+def _span_groups(P, cands, fits, sel, sw, nrm, r_min: float = 0.9) -> dict:
+    """{candidate index: fraction of its signature that the first selected effect takes up}
+    when that effect has a free course (``Effect.in_span``: the unmeasured ski). A candidate
+    whose fraction is at least r_min² lies in its span: it joins the selected effect's
+    confounded group (``confounded_with``, ``in_span``) with the measurement that would
+    separate them (the effect's ``separate_by``), and is not added to the selection."""
+    if not sel or getattr(cands[sel[0]].effect, "in_span", None) is None:
+        return {}
+    j = sel[0]
+    eff, f = cands[j].effect, fits[j]
+    others = [i for i in range(len(fits)) if i != j and fits[i].name != f.name and nrm[i] > 0]
+    if not others:
+        return {}
+    frac = eff.in_span(cands[j].prep, f.x, np.stack([cands[i].delta(fits[i].x) for i in others]),
+                       sw * P.scale)
+    have = {c["label"] for c in f.confounded_with}
+    added = False
+    for i, v in sorted(zip(others, frac), key=lambda t: -t[1]):
+        if v >= r_min ** 2 and fits[i].label not in have:
+            f.confounded_with.append({"label": fits[i].label, "name": fits[i].name,
+                                      "r": float(np.sqrt(v)), "cv_explained": fits[i].cv_explained,
+                                      "in_span": True})
+            added = True
+    sep = getattr(eff, "separate_by", "")
+    if added and sep and sep not in (f.separate_by or ""):
+        f.separate_by = f"{f.separate_by}; {sep}" if f.separate_by else sep
+    return {i: float(v) for i, v in zip(others, frac)}
 
 
 def _flags(case, effect, x, at_bound) -> list[str]:

@@ -6,7 +6,7 @@ the gravity/slope tilt. Registered on import (see :mod:`skimsk.gap.effects`).
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -279,48 +279,6 @@ def _single_plate_and_other_body(case):
     return ld, other
 
 
-def _other_ski_point(case):
-    """(plate, (T, 3) world point, body) of the unmeasured ski: its binding frame when the model has
-    one, else the measured plate's origin mirrored onto the other ski's body."""
-    ld, other = _single_plate_and_other_body(case)
-    pm = case.pin_model
-    from ..dynamics.loads import frame_placements
-    bind = "binding" + other[other.index("_"):] if "_" in other else None
-    if bind and pm.existFrame(bind):
-        _, p = frame_placements(pm, pm.getFrameId(bind), case.q)
-        return ld, p, other
-    R, o = frame_placements(pm, body_frame_id(pm, other), case.q)
-    return ld, o + R @ ld.placement.translation, other
-
-
-def measured_line_point(case, ld):
-    """The measured ski's centre of pressure in its body's frame: the point of the plate force's
-    line of action nearest the plate origin, F x M / |F|^2 (plate frame), mean over the frames
-    loaded with more than a tenth of the body weight (weighted by |F|; the plate origin when
-    that point lies more than 0.15 m beside or above/below it: not under the plate); and (fore-aft, lateral,
-    normal) as indices of that body frame's axes: the normal is the axis nearest the mean force
-    direction, fore-aft the one nearest the plate's x axis of the rest."""
-    F = np.asarray(ld.force_N, float)
-    M = np.asarray(ld.moment_Nm, float)
-    f2 = np.sum(F * F, axis=1)
-    ok = np.sqrt(f2) > 0.1 * case.body_weight_N
-    if not ok.any():
-        raise NotApplicable("inner_ski_share: the plate carries less than a tenth of the body "
-                            "weight throughout")
-    w = np.sqrt(f2[ok])
-    c_plate = np.sum(w[:, None] * np.cross(F[ok], M[ok]) / f2[ok, None], axis=0) / w.sum()
-    Rp, tp = ld.placement.rotation, ld.placement.translation
-    c = tp + Rp @ c_plate
-    u = Rp @ (np.sum(F[ok], axis=0) / np.linalg.norm(np.sum(F[ok], axis=0)))
-    normal = int(np.argmax(np.abs(u)))
-    rest = [i for i in range(3) if i != normal]
-    fore = max(rest, key=lambda i: abs(Rp[i, 0]))
-    lateral = [i for i in rest if i != fore][0]
-    if abs(c[lateral] - tp[lateral]) > 0.15 or abs(c[normal] - tp[normal]) > 0.15:
-        c = tp.copy()          # no centre of pressure under the plate: its origin instead
-    return c, (fore, lateral, normal)
-
-
 def needed_force(case) -> np.ndarray:
     """(T, 3) N, world: the external force the motion needs, m (a_com - g), from the processed
     kinematics alone (Newton's law for the whole body; the plates are not used)."""
@@ -364,34 +322,92 @@ def _bspline_basis(s, n_basis):
     return np.asarray(BSpline.design_matrix(np.clip(s, 0.0, 1.0), t, k).toarray()).T
 
 
+# a ski's running surface (snow contact) is about 88 % of its length (tip and tail rise;
+# models/skier/equipment.toml: 1.62 of 1.85 m) and its half width 34 mm at the waist, 55 mm at
+# the tip: the centre of pressure lies within +-HALF_WIDTH_M of the ski's centre line
+RUNNING_FRACTION = 0.88
+HALF_WIDTH_M = 0.04
+DEFAULT_HALF_RUN_M = 0.8      # a ski body without tip/tail frames: +-0.8 m about its origin
+
+
+@dataclass(frozen=True)
+class SkiGeometry:
+    """The unmeasured ski along the trial (world): ``origin`` (T, 3) of its body frame (the
+    skier model's ski frame: mid-length on the base, x toward the tip, z normal to the base),
+    ``axes`` (T, 3, 3) its rotation, ``x_range_m`` (tail, tip) of its running surface along x,
+    ``body`` its name."""
+
+    origin: np.ndarray
+    axes: np.ndarray
+    x_range_m: tuple
+    body: str
+
+
+def ski_geometry(case, body: str) -> SkiGeometry:
+    """The pose of ski body ``body`` from the case's kinematics (IK) and its running surface:
+    the middle :data:`RUNNING_FRACTION` of the segment between its ``ski_tip_<s>`` and
+    ``ski_tail_<s>`` frames when the model has them (on that body), else +-0.8 m about the
+    body origin."""
+    from ..dynamics.loads import frame_placements
+    pm = case.pin_model
+    fid = body_frame_id(pm, body)
+    R, o = frame_placements(pm, fid, case.q)
+    side = body[body.rindex("_"):] if "_" in body else ""
+    ends = []
+    for nm in ("ski_tail" + side, "ski_tip" + side):
+        if side and pm.existFrame(nm) and pm.frames[pm.getFrameId(nm)].parentJoint == \
+                pm.frames[fid].parentJoint:
+            X = pm.frames[fid].placement.actInv(pm.frames[pm.getFrameId(nm)].placement)
+            ends.append(float(X.translation[0]))
+    if len(ends) == 2 and ends[1] > ends[0]:
+        mid, half = 0.5 * (ends[0] + ends[1]), 0.5 * RUNNING_FRACTION * (ends[1] - ends[0])
+        xr = (mid - half, mid + half)
+    else:
+        xr = (-DEFAULT_HALF_RUN_M, DEFAULT_HALF_RUN_M)
+    return SkiGeometry(o, R, xr, body)
+
+
 @register_effect
 class InnerSkiShareEffect(Effect):
-    """The unmeasured ski (one plate, on the other ski): a force F_u = w(t) F_need acting at a
-    point p + R d of the other ski, F_need = m (a_com - g) the external force the motion needs
-    (from the kinematics alone), w(t) the unmeasured ski's share of it, p its binding, R its
-    orientation and d (ski frame: fore-aft, lateral, normal; constant) where the ski's centre of
-    pressure sits relative to the binding (on the snow, under the loaded edge). No couple: the
-    effect is identified by its geometry, the moment (p + R d - com) x F_u it makes about the
-    COM from where that ski is (a force at the COM - drag, a gravity tilt - or at the measured
-    ski - a plate offset - makes another). Linear in w for a given d (the start is the
-    closed-form least-squares fit at d = 0), bilinear in (w, d): Gauss-Newton on the analytic
-    Jacobian.
+    """The unmeasured ski (one plate, on the other ski): the snow's force on that ski, F_u =
+    w(t) F_need, F_need = m (a_com - g) the external force the motion needs (kinematics alone),
+    w(t) the unmeasured ski's share of it (a smooth time course, below), acting at its centre of
+    pressure on its running surface, p(t) = o(t) + x(t) e_x(t) + y(t) e_y(t) in the ski's own
+    frame from IK (o mid-length on the base, e_x toward the tip, e_y across; :func:`ski_geometry`).
+    No couple.
 
-    Variants (nested, compared by the cross-validation; the simplest within one standard error
-    wins): a constant share ``w = w0``; ``[turn]``: a share that follows the turn, w = w0 +
-    w1 lambda + w2 lambda |lambda| with lambda the COM path's signed curvature over its largest
-    (:func:`turn_phase`; real inner skis carry about half the load at the edge change and a
-    tenth at the apex, the outer ski the rest: an odd function of the curvature about 1/2, of
-    any shape between linear and sharp); ``[spline]``: a free smooth time course, w(t) a cubic
-    B-spline with (windows - 1) uniform intervals over the windows (no turn assumed; a held-out
-    window is predicted from the splines it shares with its neighbours). Reported: ``share`` = the inner ski's
-    share at the sharpest point of the trial's turn (min(w, 1 - w) there) and the unmeasured
-    ski's share range."""
+    Identified by its geometry, the moment about the COM it must make from where that ski is:
+    the centre of pressure (x, y) is not a parameter but, at every frame, the point of the ski's
+    running surface whose moment (p - com) x F_u comes nearest (least squares) to the moment the
+    measured loads leave, M_res (the stage's residual moment about the COM): x, y solve
+    [a_x a_y] (x, y) = M_res - (o - com) x F_u with a_x = e_x x F_u, a_y = e_y x F_u, held on the
+    surface (|y| <= :data:`HALF_WIDTH_M`, x within the middle :data:`RUNNING_FRACTION` between
+    the ski's tail and tip) - as a plate's centre of pressure follows from its moment. A skier
+    shifts fore and aft on a ski freely, so the pitch balance sets x; a ski's force acts between
+    its edges, so |y| x |F_u| bounds the roll moment it can make, and the moment along F_u
+    (a free moment) it cannot make at all: what the ski cannot do is left to the other effects.
+    A force effect at the COM (lift, drag, a gravity tilt) needs a moment about the COM from the
+    ski's position that only its part along a_x, a_y can give; one at the measured ski (a plate
+    offset or gain) or at a segment likewise. Nonlinear in w (through the bounds of the surface),
+    fitted by Gauss-Newton from the closed-form least-squares share on the force channels.
+
+    Share variants (nested, compared by the cross-validation; the simplest within one standard
+    error wins): a constant share ``w = w0``; ``[turn]``: a share that follows the turn, w = w0
+    + w1 lambda + w2 lambda |lambda| with lambda the COM path's signed curvature over its
+    largest (:func:`turn_phase`; real inner skis carry about half the load at the edge change
+    and a tenth at the apex); ``[spline]``: a free smooth time course, w(t) a cubic B-spline
+    with (windows - 1) uniform intervals over the windows (no turn assumed). Reported:
+    ``share`` = the inner ski's share at the sharpest point of the trial's turn (min(w, 1 - w)
+    there), the share range and the centre of pressure's ranges on the ski (outputs)."""
 
     name = "inner_ski_share"
+    separate_by = "a second plate under the inner ski"     # what tells its span's effects apart
+    absorbs = True                 # its free share course takes up other force effects:
+                                   # the attribution screens the others jointly with it
+    lateral_m = HALF_WIDTH_M        # m: the centre of pressure within this of the centre line
     max_plausible_excess = 0.1     # a ski cannot pull: w below -0.1 or above 1.1 is not a ski
-    point_param = Param("cop_m", 2, -0.45, 0.45, "m")    # bounds per axis in bounds()
-    cop_bounds = ((-0.45, 0.45), (-0.1, 0.1))   # m: fore-aft, lateral, about the reference
+    max_off_surface = 0.25         # more loaded frames than this whose moment needs a centre of
+                                   # pressure off the running surface: the moment is no ski's
 
     def __init__(self, variant: str = "constant"):
         self.variant = variant
@@ -404,13 +420,8 @@ class InnerSkiShareEffect(Effect):
             w = Param("w", 6, -1.0, 2.0, "1")
         else:
             raise ValueError(f"inner_ski_share: unknown variant {variant!r}")
-        self.params = (w, self.point_param)
-
-    def bounds(self):
-        lo, hi = super().bounds()
-        n = self.params[0].size
-        lo[n:], hi[n:] = zip(*self.cop_bounds)
-        return lo, hi
+        self.params = (w,)
+        self._prep = None
 
     def instances(self, case):
         if self.variant != "constant":
@@ -435,93 +446,148 @@ class InnerSkiShareEffect(Effect):
         # knots no closer than the windows: every B-spline spans more than one window, so a
         # held-out window is predicted from the splines it shares with its neighbours
         n = int(np.clip(min(len(case.windows) + 2, round(dur / 0.3) + 3), 4, 9))
-        self.params = (Param("w", n, -1.0, 2.0, "1"), self.point_param)
+        self.params = (Param("w", n, -1.0, 2.0, "1"),)
         return _bspline_basis((t - t0) / dur, n)
 
-    def _geometry(self, case):
-        """(reference point (T, 3) world, (2, T, 3) world fore-aft and lateral axes of the
-        unmeasured ski, its body name)."""
-        from ..dynamics.loads import frame_placements
-        ld, other = _single_plate_and_other_body(case)
-        pm = case.pin_model
-        R, o = frame_placements(pm, body_frame_id(pm, other), case.q)
-        c, axes = measured_line_point(case, ld)
-        c = c.copy()
-        c[axes[1]] = -c[axes[1]]                     # mirrored onto the other ski
-        p = o + R @ c
-        return p, np.transpose(R[:, :, list(axes[:2])], (2, 0, 1)), other
-
     def prepare(self, case):
-        p, E, _ = self._geometry(case)
+        _, other = _single_plate_and_other_body(case)
+        geo = ski_geometry(case, other)
         com0, _ = case.com()
-        Fn = needed_force(case)
         phi = self._phi(case)
-        self._phi_t = phi
         lam = np.where(_window_span(case), np.abs(turn_phase(case)), -1.0)
-        self._apex = int(np.argmax(lam))
-        G = phi[:, :, None] * Fn[None]                     # (P, T, 3) force per coefficient
-        A = np.cross((p - com0)[None], G)                  # its moment about com0 from p
-        return G, A, E
+        prep = dict(phi=phi, Fn=needed_force(case), o=geo.origin, r0=geo.origin - com0,
+                    ex=geo.axes[:, :, 0], ey=geo.axes[:, :, 1],
+                    Mres=np.asarray(case.dynamic().values[:, 3:], float), xr=geo.x_range_m,
+                    f_min=0.02 * case.body_weight_N, body=geo.body, apex=int(np.argmax(lam)),
+                    inside=_window_span(case), bw=case.body_weight_N)
+        self._prep = prep
+        return prep
+
+    def loads(self, prep, x):
+        """The unmeasured ski at parameters x: (F (T, 3) N world, p (T, 3) m world point, (x, y)
+        (T, 2) m centre of pressure in the ski frame, off (T,) bool: the moment needed a point
+        off the running surface (held at its border), M (T, 3) N·m its moment about com0)."""
+        x = np.asarray(x, float)
+        n = prep["phi"].shape[0]
+        F = (x[:n] @ prep["phi"])[:, None] * prep["Fn"]
+        ex, ey = prep["ex"], prep["ey"]
+        M0 = np.cross(prep["r0"], F)
+        ax, ay = np.cross(ex, F), np.cross(ey, F)
+        d = prep["Mres"] - M0
+        gxx, gyy, gxy = (np.sum(ax * ax, 1), np.sum(ay * ay, 1), np.sum(ax * ay, 1))
+        bx, by = np.sum(ax * d, 1), np.sum(ay * d, 1)
+        ok = np.sum(F * F, 1) > prep["f_min"] ** 2
+        det = np.where(ok, gxx * gyy - gxy ** 2, 1.0)
+        det = np.where(np.abs(det) > 1e-12, det, 1.0)
+        xs = np.where(ok, (gyy * bx - gxy * by) / det, 0.0)
+        ys = np.where(ok, (gxx * by - gxy * bx) / det, 0.0)
+        lo, hi = prep["xr"]
+        # the nearest point of the surface (a box): clip y, x given y, then y given x
+        hw = self.lateral_m
+        yc = np.clip(ys, -hw, hw)
+        safe = lambda g: np.where(ok & (g > 0), g, 1.0)     # noqa: E731
+        xc = np.where(yc != ys, (bx - gxy * yc) / safe(gxx), xs)
+        xc2 = np.clip(np.where(ok, xc, 0.5 * (lo + hi)), lo, hi)
+        yc = np.where(xc2 != xc, np.clip((by - gxy * xc2) / safe(gyy), -hw, hw), yc)
+        off = ok & ((xc != xc2) | ((ys != yc) & (hw > 0)))
+        M = M0 + xc2[:, None] * ax + yc[:, None] * ay
+        p = prep["o"] + xc2[:, None] * ex + yc[:, None] * ey
+        return F, p, np.stack([xc2, yc], 1), off, M
+
+    def contribution(self, prep, x):
+        F, _, _, _, M = self.loads(prep, x)
+        return -np.concatenate([F, M], axis=1)
+
+    def in_span(self, prep, x, D, weight) -> np.ndarray:
+        """(K,) for each of K other effects' contributions D (K, T, 6) the fraction of its
+        weighted signature (``weight`` (T, 6): the fit's frame weights x the channels' scale)
+        that this ski takes up at x: its centre of pressure the moment components along
+        a_x = e_x x F_u, a_y = e_y x F_u (frames where it lies on the surface), its share course
+        the rest within the span of the share's derivatives (finite differences). An effect
+        whose fraction is near 1 cannot be told from a change of the unmeasured ski's load."""
+        x = np.asarray(x, float)
+        F, _, _, off, _ = self.loads(prep, x)
+        free = (np.sum(F * F, 1) > prep["f_min"] ** 2) & ~off
+        A = np.stack([np.cross(prep["ex"], F), np.cross(prep["ey"] if self.lateral_m > 0
+                                                        else prep["ex"], F)], 1)   # (T, 2, 3)
+        Q = np.linalg.qr(np.where(free[:, None, None], A, 0.0).transpose(0, 2, 1))[0]
+
+        def visible(X):                      # (..., T, 6) without the moment the COP takes
+            Mv = X[..., 3:] - np.einsum("tij,...tj->...ti", Q,
+                                        np.einsum("tij,...ti->...tj", Q, X[..., 3:]))
+            Mv = np.where(free[:, None], Mv, X[..., 3:])
+            return np.concatenate([X[..., :3], Mv], -1)
+        lo, hi = self.bounds()
+        h = 1e-4 * np.maximum(hi - lo, 1e-9)
+        J = np.stack([(self.contribution(prep, x + h[i] * np.eye(x.size)[i])
+                       - self.contribution(prep, x - h[i] * np.eye(x.size)[i])) / (2 * h[i])
+                      for i in range(x.size)])
+        Jw = (weight * visible(J)).reshape(x.size, -1)
+        B = np.linalg.qr(Jw.T)[0]                                            # (N, n)
+        Sv = (weight * visible(np.asarray(D, float))).reshape(len(D), -1)
+        S = (weight * np.asarray(D, float)).reshape(len(D), -1)
+        left = Sv - (Sv @ B) @ B.T
+        tot = np.sum(S * S, 1)
+        return np.where(tot > 0, 1.0 - np.sum(left * left, 1) / np.where(tot > 0, tot, 1.0), 0.0)
+
+    def fit_start(self, prep, P, Y, sw):
+        """The share's coefficients by closed-form least squares on the force channels (the
+        force is linear in them)."""
+        phi, Fn = prep["phi"], prep["Fn"]
+        n = phi.shape[0]
+        B = (sw[None, :, :3] * P.scale[None, None, :3]) * (phi[:, :, None] * Fn[None])
+        return np.linalg.lstsq(B.reshape(n, -1).T, (sw[:, :3] * Y[:, :3]).ravel(),
+                               rcond=None)[0]
 
     def share_course(self, x) -> np.ndarray:
         """(T,) the unmeasured ski's share w(t) at parameters x (after :meth:`prepare`)."""
-        n = self._phi_t.shape[0]
-        return np.asarray(x, float)[:n] @ self._phi_t
+        phi = self._prep["phi"]
+        return np.asarray(x, float)[:phi.shape[0]] @ phi
 
-    def contribution(self, prep, x):
-        G, A, E = prep
-        x = np.asarray(x, float)
-        n = G.shape[0]
-        F = np.einsum("i,itc->tc", x[:n], G)
-        M = np.einsum("i,itc->tc", x[:n], A) + np.cross(np.einsum("k,ktc->tc", x[n:], E), F)
-        return -np.concatenate([F, M], axis=1)
-
-    def jacobian(self, prep, x):
-        G, A, E = prep
-        x = np.asarray(x, float)
-        n = G.shape[0]
-        F = np.einsum("i,itc->tc", x[:n], G)
-        rd = np.einsum("k,ktc->tc", x[n:], E)
-        Jw = -np.concatenate([G, A + np.cross(rd[None], G)], axis=2)
-        Jd = -np.concatenate([np.zeros_like(E), np.cross(E, F[None])], axis=2)
-        return np.concatenate([Jw, Jd], axis=0)
-
-    def fit_start(self, prep, P, Y, sw):
-        """The share's coefficients by closed-form least squares at d = 0 (force and moment
-        from the binding), d = 0."""
-        G, A, E = prep
-        n = G.shape[0]
-        B = -P.scale * np.concatenate([G, A], axis=2)       # (P, T, C)
-        M = (sw[None] * B).reshape(n, -1).T
-        coef = np.linalg.lstsq(M, -(sw * Y).ravel(), rcond=None)[0]
-        return np.concatenate([coef, np.zeros(E.shape[0])])
+    def _loaded(self, F):
+        return self._prep["inside"] & (np.linalg.norm(F, axis=1) > 0.1 * self._prep["bw"])
 
     def implausible(self, case, x):
-        if getattr(self, "_phi_t", None) is None:
+        if self._prep is None:
             return []
-        w = self.share_course(x)
+        out = []
+        w = self.share_course(x)[self._prep["inside"]]
         e = self.max_plausible_excess
         if w.min() < -e or w.max() > 1 + e:
-            return [f"the unmeasured ski's share would range {w.min():.2f}..{w.max():.2f} "
-                    "(a ski carries 0..1 of the load; it cannot pull)"]
-        return []
+            out.append(f"the unmeasured ski's share would range {w.min():.2f}..{w.max():.2f} "
+                       "(a ski carries 0..1 of the load; it cannot pull)")
+        F, _, _, off, _ = self.loads(self._prep, x)
+        loaded = self._loaded(F)
+        if loaded.any():
+            frac = float(np.mean(off[loaded]))
+            if frac > self.max_off_surface:
+                out.append(f"the moment left to the unmeasured ski needs a centre of pressure "
+                           f"off its running surface on {100 * frac:.0f} % of the loaded "
+                           "frames: no ski makes it")
+        return out
 
     def named(self, x):
         out = super().named(x)
-        if getattr(self, "_phi_t", None) is not None:
+        if self._prep is not None:
+            ins = self._prep["inside"]
             w = self.share_course(x)
-            wa = float(w[self._apex])
+            wa = float(w[self._prep["apex"]])
             out["share"] = min(wa, 1.0 - wa)
-            out["unmeasured_share_range"] = [float(w.min()), float(w.max())]
+            out["unmeasured_share_range"] = [float(w[ins].min()), float(w[ins].max())]
+            F, _, cop, off, _ = self.loads(self._prep, x)
+            loaded = self._loaded(F)
+            if loaded.any():
+                out["cop_fore_aft_range_m"] = [float(cop[loaded, 0].min()),
+                                               float(cop[loaded, 0].max())]
+                out["cop_lateral_range_m"] = [float(cop[loaded, 1].min()),
+                                              float(cop[loaded, 1].max())]
+                out["cop_off_surface_fraction"] = float(np.mean(off[loaded]))
         return out
 
     def apply(self, case, x, state):
-        p, E, body = self._geometry(case)
-        self._phi_t = self._phi(case)
-        n = self._phi_t.shape[0]
-        F = self.share_course(x)[:, None] * needed_force(case)
-        pt = p + np.einsum("k,ktc->tc", np.asarray(x, float)[n:], E)
-        ld = MeasuredForce(body, case.time_s, F, point_m=pt, torque_Nm=None,
+        prep = self.prepare(case)
+        F, p, _, _, _ = self.loads(prep, x)
+        ld = MeasuredForce(prep["body"], case.time_s, F, point_m=p, torque_Nm=None,
                            name="gap_unmeasured_ski")
         return {**state, "loads": tuple(state["loads"]) + (ld,)}
 
