@@ -451,7 +451,8 @@ class InnerSkiShareEffect(Effect):
 
     def prepare(self, case):
         _, other = _single_plate_and_other_body(case)
-        geo = ski_geometry(case, other)
+        ski = "ski" + other[other.rindex("_"):]       # a plate or binding frame: its ski's
+        geo = ski_geometry(case, ski if case.pin_model.existFrame(ski) else other)
         com0, _ = case.com()
         phi = self._phi(case)
         lam = np.where(_window_span(case), np.abs(turn_phase(case)), -1.0)
