@@ -33,7 +33,8 @@ def test_centre_of_pressure_from_the_moment_left_to_the_ski():
     """A force w F_need at a known point of the ski's base (x fore-aft, y across): the moment it
     makes about the COM is the residual moment; the effect finds that point back exactly, and
     a point the moment would put beyond the tip is held at the running surface's end and
-    flagged."""
+    flagged; a point 10 cm beside the centre line is held at the edge (4 cm) and flagged as
+    such."""
     prep = _prep()
     T = prep["o"].shape[0]
     w = 0.3
@@ -50,7 +51,12 @@ def test_centre_of_pressure_from_the_moment_left_to_the_ski():
     far = prep["o"] + 1.2 * prep["ex"]
     prep["Mres"] = np.cross(far - (prep["o"] - prep["r0"]), w * prep["Fn"])
     _, _, cop2, off2, _ = eff.loads(prep, [w])
-    assert np.allclose(cop2[:, 0], 0.8) and np.all(np.abs(cop2[:, 1]) <= HALF_WIDTH_M) and off2.all()
+    assert np.allclose(cop2[:, 0], 0.8) and np.all(np.abs(cop2[:, 1]) <= HALF_WIDTH_M)
+    assert off2[:, 0].all() and not off2[:, 1].any()
+    wide = prep["o"] + 0.1 * prep["ey"]
+    prep["Mres"] = np.cross(wide - (prep["o"] - prep["r0"]), w * prep["Fn"])
+    _, _, cop3, off3, _ = eff.loads(prep, [w])
+    assert np.allclose(cop3[:, 1], HALF_WIDTH_M) and off3[:, 1].all() and not off3[:, 0].any()
 
 
 def test_unmeasured_ski_against_the_twin_truth(tmp_path):

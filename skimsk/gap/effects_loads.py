@@ -407,7 +407,7 @@ class InnerSkiShareEffect(Effect):
     lateral_m = HALF_WIDTH_M        # m: the centre of pressure within this of the centre line
     max_plausible_excess = 0.1     # a ski cannot pull: w below -0.1 or above 1.1 is not a ski
     max_off_surface = 0.25         # more loaded frames than this whose moment needs a centre of
-                                   # pressure off the running surface: the moment is no ski's
+                                   # pressure beyond the tip or tail: the moment is no ski's
 
     def __init__(self, variant: str = "constant"):
         self.variant = variant
@@ -466,8 +466,9 @@ class InnerSkiShareEffect(Effect):
 
     def loads(self, prep, x):
         """The unmeasured ski at parameters x: (F (T, 3) N world, p (T, 3) m world point, (x, y)
-        (T, 2) m centre of pressure in the ski frame, off (T,) bool: the moment needed a point
-        off the running surface (held at its border), M (T, 3) N·m its moment about com0)."""
+        (T, 2) m centre of pressure in the ski frame, off (T, 2) bool: the moment needed a point
+        beyond the tip or tail / beyond the edges (held at the running surface's border), M
+        (T, 3) N·m its moment about com0)."""
         x = np.asarray(x, float)
         n = prep["phi"].shape[0]
         F = (x[:n] @ prep["phi"])[:, None] * prep["Fn"]
@@ -490,7 +491,7 @@ class InnerSkiShareEffect(Effect):
         xc = np.where(yc != ys, (bx - gxy * yc) / safe(gxx), xs)
         xc2 = np.clip(np.where(ok, xc, 0.5 * (lo + hi)), lo, hi)
         yc = np.where(xc2 != xc, np.clip((by - gxy * xc2) / safe(gyy), -hw, hw), yc)
-        off = ok & ((xc != xc2) | ((ys != yc) & (hw > 0)))
+        off = np.stack([ok & (xc != xc2), ok & (ys != yc) & (hw > 0)], 1)
         M = M0 + xc2[:, None] * ax + yc[:, None] * ay
         p = prep["o"] + xc2[:, None] * ex + yc[:, None] * ey
         return F, p, np.stack([xc2, yc], 1), off, M
@@ -508,15 +509,14 @@ class InnerSkiShareEffect(Effect):
         whose fraction is near 1 cannot be told from a change of the unmeasured ski's load."""
         x = np.asarray(x, float)
         F, _, _, off, _ = self.loads(prep, x)
-        free = (np.sum(F * F, 1) > prep["f_min"] ** 2) & ~off
-        A = np.stack([np.cross(prep["ex"], F), np.cross(prep["ey"] if self.lateral_m > 0
-                                                        else prep["ex"], F)], 1)   # (T, 2, 3)
-        Q = np.linalg.qr(np.where(free[:, None, None], A, 0.0).transpose(0, 2, 1))[0]
+        ok = np.sum(F * F, 1) > prep["f_min"] ** 2
+        free = ok[:, None] & ~off & np.array([True, self.lateral_m > 0])
+        A = np.stack([np.cross(prep["ex"], F), np.cross(prep["ey"], F)], 2)      # (T, 3, 2)
+        A = np.where(free[:, None, :], A, 0.0)
+        Pm = A @ np.linalg.pinv(A)          # (T, 3, 3): the moments the free COP components make
 
         def visible(X):                      # (..., T, 6) without the moment the COP takes
-            Mv = X[..., 3:] - np.einsum("tij,...tj->...ti", Q,
-                                        np.einsum("tij,...ti->...tj", Q, X[..., 3:]))
-            Mv = np.where(free[:, None], Mv, X[..., 3:])
+            Mv = X[..., 3:] - np.einsum("tij,...tj->...ti", Pm, X[..., 3:])
             return np.concatenate([X[..., :3], Mv], -1)
         lo, hi = self.bounds()
         h = 1e-4 * np.maximum(hi - lo, 1e-9)
@@ -560,10 +560,12 @@ class InnerSkiShareEffect(Effect):
         F, _, _, off, _ = self.loads(self._prep, x)
         loaded = self._loaded(F)
         if loaded.any():
-            frac = float(np.mean(off[loaded]))
+            # beyond the tip or tail: no ski makes that pitch moment (a roll moment beyond the
+            # edges' is left to the other effects: what the ski cannot do)
+            frac = float(np.mean(off[loaded, 0]))
             if frac > self.max_off_surface:
                 out.append(f"the moment left to the unmeasured ski needs a centre of pressure "
-                           f"off its running surface on {100 * frac:.0f} % of the loaded "
+                           f"beyond its tip or tail on {100 * frac:.0f} % of the loaded "
                            "frames: no ski makes it")
         return out
 
@@ -582,7 +584,8 @@ class InnerSkiShareEffect(Effect):
                                                float(cop[loaded, 0].max())]
                 out["cop_lateral_range_m"] = [float(cop[loaded, 1].min()),
                                               float(cop[loaded, 1].max())]
-                out["cop_off_surface_fraction"] = float(np.mean(off[loaded]))
+                out["cop_beyond_ends_fraction"] = float(np.mean(off[loaded, 0]))
+                out["cop_at_edge_fraction"] = float(np.mean(off[loaded, 1]))
         return out
 
     def apply(self, case, x, state):
