@@ -33,7 +33,11 @@ Adding your own effect::
 :class:`NotApplicable` when the effect does not apply to this case; ``instances(case)`` may
 expand one effect into several (one per body, per keypoint, per plate); ``apply(case, x)``
 (optional) returns ``dict(model=..., loads=..., gravity=...)`` to re-run inverse dynamics with
-the effect added (the "real pipeline" check of the fitted values).
+the effect added (the "real pipeline" check of the fitted values). An effect with a free course
+that can take up other effects' signatures (the unmeasured ski) sets ``absorbs = True`` (the
+others are then screened fitted jointly with it) and may give ``in_span(prep, x, D, weight)``:
+the fraction of each other contribution in D (K, T, C) that it takes up at x (those near 1 are
+named as its confounded group, with its ``separate_by``).
 """
 from __future__ import annotations
 
