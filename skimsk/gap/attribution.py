@@ -42,6 +42,7 @@ SEPARATE_BY = {
                                                    "(gain vs mass)",
     frozenset({"plate_gain", "inner_ski_share"}): "a second plate under the inner ski",
     frozenset({"inner_ski_share", "segment_inertia"}): "a second plate under the inner ski",
+    frozenset({"inner_ski_share", "plate_offset"}): "a second plate under the inner ski",
     frozenset({"air_drag", "snow_friction"}): "a glide at other speeds (drag grows with v², "
                                               "friction with the normal force)",
     frozenset({"air_drag", "gravity_tilt"}): "a run at another speed or heading",
