@@ -64,7 +64,7 @@ def test_unmeasured_ski_against_the_twin_truth(tmp_path):
     with exponent 1.5, no drag): on the truth kinematics and the measured plate, the fitted
     [turn] course gives the unmeasured ski's force within 5 % (RMS of the difference over the
     RMS of the truth's ski force), its share at the apex within 0.03 of the truth's realized
-    share, its centre of pressure within 4 cm fore-aft of the truth's (median over the loaded
+    share, its centre of pressure within 2 cm fore-aft of the truth's (median over the loaded
     frames) and its moment about the COM within 10 % of the truth ski's."""
     from skimsk.config import load_setup
     from skimsk.dynamics.snow_loads import id_model_for_plates
@@ -110,4 +110,4 @@ def test_unmeasured_ski_against_the_twin_truth(tmp_path):
     cop_true = np.stack([np.interp(t, tl["time"], tl[f"cop_l_{a}"]) for a in "xyz"], 1)
     x_true = np.sum((cop_true - ol) * Rl, 1)
     loaded = ins & (np.linalg.norm(F, axis=1) > 0.1 * case.body_weight_N)
-    assert np.median(np.abs(cop[loaded, 0] - x_true[loaded])) < 0.04
+    assert np.median(np.abs(cop[loaded, 0] - x_true[loaded])) < 0.02
