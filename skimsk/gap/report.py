@@ -250,6 +250,16 @@ MIN_EXPLAINED_ATTR = 0.4   # a stage's selection explains at least this part of 
                            # the noise floor, else the stage is unexplained (issue 13 item 6)
 
 
+
+def _by_name(labels: list[str]) -> list[str]:
+    """Labels of one effect merged for the verdict line: ``segment_inertia[torso / pelvis]``."""
+    out: dict[str, list[str]] = {}
+    for lab in labels:
+        name, _, rest = str(lab).partition("[")
+        out.setdefault(name, []).append(rest.rstrip("]"))
+    return [n if parts == [""] else f"{n}[{' / '.join(p for p in parts if p)}]"
+            for n, parts in out.items()]
+
 def _reject_weak(chain, info) -> None:
     """A stage's selection is no explanation when it explains less than 40 % of the stage's gap
     above its noise floor (E / (1 - floor²/gap²)), or (dynamic stage) when the re-run leaves the
@@ -360,7 +370,7 @@ def _compose(case, chain, atts, stages, info):
         for g in groups:
             by.setdefault((g["confounded_with"], g["separate_by"]), []).append(g["label"])
         head += "; confounded (cannot be separated with this trial): " + "; ".join(
-            f"{a} or {' or '.join(b)} (separate by {sep})" for (a, sep), b in by.items())
+            f"{a} or {' or '.join(_by_name(b))} (separate by {sep})" for (a, sep), b in by.items())
     main = sel_links[-1]
     selected = dict(stage=origin, origin_stage=origin, label="+".join(labels), effects=labels,
                     confounded_with=groups,
