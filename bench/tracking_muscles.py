@@ -12,11 +12,17 @@
    actuation there, whatever the OCP does.
 3. The OCP's moment arms (``path_reference``: dL/dq at the tracked q per mesh point) against
    central differences of the surrogate's lengths (step 1e-6 rad).
-4. The muscle-driven OCP (``--nodes`` mesh points) with the settings given (``--boot-Nm``:
-   explicit ideal ankle "boot" actuator; ``--reserve-hip``, ``--reserve-lumbar``: reserve
-   capacities), scored against the twin's truth (joint-angle RMSD, ski-track RMSD) with the
-   reserves' and boot's shares of the joint moments.
-Timing: process CPU time of build + solve. Last line: one JSON object.
+4. The muscle-driven OCP (``--nodes`` mesh points, default the seed's 75, implicit Euler)
+   with the settings given (``--boot-Nm``: explicit ideal ankle "boot" actuator;
+   ``--reserve-hip``, ``--reserve-lumbar``: reserve capacities) from the data-driven guess
+   ``--guess tracking`` (the seed's "PD tracking then muscle redundancy": the torque-driven
+   tracking solution on the same mesh, static optimization, muscle states consistent with the
+   defects; :mod:`skimsk.tracking.guess`) or ``data``, scored against the twin's truth
+   (joint-angle RMSD, ski-track RMSD) with the reserves' and boot's shares of the joint moments.
+Timing: process CPU time (one core) of the whole muscle-driven simulation: the guess (its
+torque-driven solve and static optimization), the NLP's build and IPOPT (``solve_s``), and the
+call with the result's reconstruction (``cpu_s``); the reference is the seed's 40 min on one
+core, target a tenth. Last line: one JSON object.
 """
 from __future__ import annotations
 
@@ -38,7 +44,9 @@ sys.path.insert(0, str(ROOT / "bench"))
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=None, help="keep the trial here")
-    ap.add_argument("--nodes", type=int, default=10)
+    ap.add_argument("--nodes", type=int, default=75)
+    ap.add_argument("--scheme", default="implicit_euler")
+    ap.add_argument("--guess", default="tracking", choices=("tracking", "data"))
     ap.add_argument("--torque-nodes", type=int, default=25)
     ap.add_argument("--boot-Nm", type=float, default=200.0)
     ap.add_argument("--reserve-hip", type=float, default=50.0)
@@ -118,10 +126,13 @@ def main() -> int:
         return 0
 
     # ------------------------------------------------ 4. the muscle-driven OCP
-    opts = T.TrackingOptions(nodes=args.nodes, muscles=True, boot_Nm=args.boot_Nm,
+    opts = T.TrackingOptions(nodes=args.nodes, scheme=args.scheme, muscles=True,
+                             boot_Nm=args.boot_Nm, initial_guess=args.guess,
                              reserve_max_Nm={"hip": args.reserve_hip,
                                              "lumbar": args.reserve_lumbar})
+    c0, w0 = time.process_time(), time.perf_counter()
     res = T.simulate(model, motion, opts)
+    cpu_s, wall_s = time.process_time() - c0, time.perf_counter() - w0
     tru = truth_motion(trial)
     idx = [tru.coordinates.index(c) for c in coords]
     qt = CubicSpline(tru.time_s, tru.q[:, idx], axis=0)(res.time_s)
@@ -131,14 +142,22 @@ def main() -> int:
     trk = {s: float(np.sqrt(np.mean(np.sum((ski_origins(model.pin_model, res.q, s)
                                             - ski_origins(model.pin_model, qt, s))[:, :2] ** 2,
                                            1)))) for s in "rl"}
-    solve_s = res.stats["build_cpu_s"] + res.stats["solve_cpu_s"]
+    st = res.stats
+    solve_s = st["guess_cpu_s"] + st["build_cpu_s"] + st["solve_cpu_s"]
     sat_ocp = [res.muscles[i] for i in np.where(res.activation.max(0) > 0.99)[0]]
     print("muscle-driven RMSD vs truth (deg):", {c: round(v, 2) for c, v in rmsd_t.items()})
     print("shares of the joint moments (RMS):", res.stats["actuator_share"])
     print("peaks (N m):", res.stats["actuator_peak_Nm"])
     print(f"{len(sat_ocp)} muscles at a > 0.99: {sat_ocp}")
-    print(f"solve {solve_s:.1f} s CPU ({res.stats['iterations']} iterations)")
-    out.update({"nodes": args.nodes, "solve_s": round(solve_s, 2),
+    print(f"guess {st['guess_cpu_s']:.1f} s CPU ({st['guess']}), build {st['build_cpu_s']:.1f} s, "
+          f"IPOPT {st['solve_cpu_s']:.1f} s ({st['iterations']} iterations); whole call "
+          f"{cpu_s:.1f} s CPU, {wall_s:.1f} s wall; seed 2400 s: ratio {2400.0 / solve_s:.1f}")
+    out.update({"nodes": args.nodes, "scheme": args.scheme, "guess": args.guess,
+                "solve_s": round(solve_s, 2), "cpu_s": round(cpu_s, 2),
+                "wall_s": round(wall_s, 1), "guess_cpu_s": round(st["guess_cpu_s"], 2),
+                "build_cpu_s": round(st["build_cpu_s"], 2),
+                "ipopt_cpu_s": round(st["solve_cpu_s"], 2),
+                "torque_guess_iterations": st["guess"].get("torque_iterations"),
                 "iterations": res.stats["iterations"],
                 "rmsd_deg_max": round(max(rmsd_t.values()), 3),
                 "rmsd_deg_worst": max(rmsd_t, key=rmsd_t.get),

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -218,3 +219,138 @@ def test_muscle_driven_reserves_and_boot_from_setup(skier):
     assert opts_nb.track_first_node is None
     assert options_from_setup({"objective": {"track_first_node": False}}).track_first_node \
         is False
+
+
+# ------------------------------------------------------------------------- muscle-driven guess
+def test_guess_state_rates_zero_the_defects():
+    """The guess's state derivatives make each scheme's defects zero; on a quadratic the
+    trapezoidal recurrence recovers the exact derivative (the rule is exact for a linear
+    derivative, the start's one-sided difference exact for a quadratic)."""
+    from skimsk.tracking.guess import state_rates
+    rng = np.random.default_rng(1)
+    h = 0.02
+    x = rng.normal(size=(7, 3)).cumsum(0)
+    for scheme in tr.SCHEMES:
+        xd = state_rates(scheme, h, x)
+        np.testing.assert_allclose(tr.defects(scheme, h, x.T, xd.T), 0.0, atol=1e-10)
+    t = h * np.arange(7)
+    xd = state_rates("trapezoidal", h, (1.0 + 2.0 * t + 3.0 * t ** 2)[:, None])
+    np.testing.assert_allclose(xd[:, 0], 2.0 + 6.0 * t, atol=1e-9)
+
+
+def test_guess_activation_and_excitation_inverses():
+    """Activations from the contraction dynamics zero De Groote's residual at the given tendon
+    force state; excitations from da/dt recover the excitation that made it."""
+    from types import SimpleNamespace
+
+    from skimsk.muscles import degroote as dg
+    from skimsk.tracking.guess import activation_from_tendon_force, excitation_from_activation
+    rng = np.random.default_rng(2)
+    ms = SimpleNamespace(l_opt_m=np.array([0.1, 0.08, 0.05]),
+                         l_slack_m=np.array([0.2, 0.35, 0.25]),
+                         alpha_opt_rad=np.array([0.0, 0.2, 0.4]),
+                         v_max_lopt_per_s=np.full(3, 10.0))
+    l_mt = ms.l_slack_m * 1.02 + ms.l_opt_m * rng.uniform(0.8, 1.1, (5, 3))
+    v_mt = rng.normal(0.0, 0.1, (5, 3))
+    ft, dft = rng.uniform(0.1, 0.6, (5, 3)), rng.normal(0.0, 1.0, (5, 3))
+    a = activation_from_tendon_force(l_mt, v_mt, ft, dft, ms, dg.OPENSIM)
+    r = dg.contraction_residual(a, l_mt, v_mt, ft, dft, ms.l_opt_m, ms.l_slack_m,
+                                ms.alpha_opt_rad, ms.v_max_lopt_per_s, dg.OPENSIM)
+    np.testing.assert_allclose(r, 0.0, atol=1e-12)
+    act, e = rng.uniform(0.05, 0.9, (4, 6)), rng.uniform(0.02, 0.98, (4, 6))
+    adot = dg.activation_derivative(e, act, dg.OPENSIM)
+    np.testing.assert_allclose(excitation_from_activation(adot, act, dg.OPENSIM, 0.0, 1.0), e,
+                               atol=1e-9)
+
+
+def _glide_motion(skier, n=21, duration=0.4):
+    from skimsk.types import Motion
+    t = np.linspace(0.0, duration, n)
+    q = np.zeros((len(t), 19))
+    q[:, 0] = 10.0 * t
+    q[:, 9] = q[:, 14] = -0.3                    # knees flexed
+    q[:, 10] = q[:, 15] = 0.1                    # ankles
+    q[:, 6] = q[:, 11] = 0.2                     # hips
+    return Motion(skier.coordinates, t, q)
+
+
+def _muscle_defects(skier, opts, W, tn, qd, Q, V, A, E, C, ACT, FT, DFT, EX):
+    """The muscle-driven problem's defects from numpy (Pinocchio, the surrogate's numpy
+    lengths and moment arms at q_ref = qd, De Groote's curves): dict of (N-1 or N, n) arrays,
+    scaled as in the OCP (dynamics over W)."""
+    from skimsk.muscles import degroote as dg
+    from skimsk.muscles.params import muscle_set
+    from skimsk.muscles.surrogate import skier_surrogate
+    from skimsk.tracking.turn import actuator_max
+    ms = muscle_set(skier)
+    Lr, R, _ = skier_surrogate().select(ms.names).evaluate(qd, skier.coordinates)
+    L = Lr - np.einsum("tmq,tq->tm", R, Q - qd)          # paths linearized about qd
+    vmt = -np.einsum("tmq,tq->tm", R, V)
+    h = float(tn[1] - tn[0])
+    tmax = actuator_max(skier, opts)
+    topt = replace(opts, muscles=False)                   # no actuator in _node_numpy: E below
+    dyn = []
+    for k in range(len(tn)):
+        d0 = _node_numpy(skier, topt, W, Q[k], V[k], A[k], np.zeros(13), C[k])
+        gen = np.r_[np.zeros(6), tmax * E[k]] + R[k].T @ (ms.f0_N * FT[k])
+        dyn.append(d0 - gen / W)
+    ad = dg.activation_derivative(EX, ACT, dg.OPENSIM)
+    return {"dyn": np.array(dyn),
+            "q": tr.defects(opts.scheme, h, Q.T, V.T).T, "v": tr.defects(opts.scheme, h, V.T, A.T).T,
+            "act": tr.defects(opts.scheme, h, ACT.T, ad.T).T,
+            "ft": tr.defects(opts.scheme, h, FT.T, DFT.T).T,
+            "contraction": dg.contraction_residual(ACT, L, vmt, FT, DFT, ms.l_opt_m, ms.l_slack_m,
+                                                   ms.alpha_opt_rad, ms.v_max_lopt_per_s,
+                                                   dg.OPENSIM)}
+
+
+@pytest.mark.slow            # the 94 muscles' paths, a 5-node torque-driven and muscle-driven solve
+def test_muscle_tracking_guess_and_solution_defects(skier):
+    """The muscle-driven glide (5 mesh points, implicit Euler) from the "tracking" guess. The
+    guess (torque-driven solution + static optimization, muscle states from the schemes) meets,
+    from numpy (Pinocchio, the surrogate's numpy paths, De Groote's curves): the tendon-force
+    defects everywhere, the contraction residual where the activation is inside its bounds,
+    the activation defects where the excitation is, the multibody dynamics where the
+    reserves are (to the torque-driven solve's tolerance), the kinematic defects of that
+    solve. The solution meets all of them to the solver's tolerance."""
+    import casadi as ca
+
+    from skimsk.tracking import turn as T
+    motion = _glide_motion(skier)
+    opts = T.TrackingOptions(nodes=5, muscles=True, boot_Nm=200.0, initial_guess="tracking",
+                             reserve_max_Nm={"hip": 50.0, "lumbar": 50.0}, mu=0.0, cda_m2=0.0)
+    pm = skier.pin_model
+    W = sum(pm.inertias[i].mass for i in range(1, pm.njoints)) * float(
+        np.linalg.norm(pm.gravity.linear))
+    mus = T.muscle_model(skier)
+    node = T.node_function(skier, opts, W, mus)
+    tn = T._mesh(motion, opts)
+    qd, _, _ = T._spline(np.asarray(motion.time_s), np.asarray(motion.q), tn)
+    refs = [ca.DM(qd.T), *map(ca.DM, T.path_reference(mus, qd))]
+    g, rep = T.tracking_guess(skier, motion, opts, node, tn, qd, W, T.actuator_max(skier, opts),
+                              mus, refs)
+    Q, V, A, E, C, ACT, FT, DFT10, EX = g
+    d = _muscle_defects(skier, opts, W, tn, qd, Q, V, A, E, C, ACT, FT, 10.0 * DFT10, EX)
+    np.testing.assert_allclose(d["ft"], 0.0, atol=1e-10)
+    inside = (ACT > 0.01 + 1e-9) & (ACT < 1 - 1e-9)
+    assert inside.mean() > 0.3                        # most muscles are not at a bound
+    np.testing.assert_allclose(d["contraction"][inside], 0.0, atol=1e-9)
+    free = (EX[1:] > 0.01 + 1e-6) & (EX[1:] < 1 - 1e-6)
+    np.testing.assert_allclose(d["act"][free], 0.0, atol=1e-6)
+    ok = np.all(np.abs(E) < 1 - 1e-9, axis=1)
+    assert ok.all() and rep["clipped"]["actuator_excitation"] == 0
+    assert np.abs(d["dyn"]).max() < 1e-5              # the torque-driven solve's tolerance
+    assert max(np.abs(d["q"]).max(), np.abs(d["v"]).max()) < 1e-5
+    # the solution
+    res = T.simulate(skier, motion, opts)
+    assert res.stats["success"]
+    d = _muscle_defects(skier, opts, W, res.time_s, res.q_data, res.q, res.v, res.a,
+                        res.excitation, np.column_stack([np.column_stack(
+                            [res.ski_force_N[s] / W, res.ski_cop_local_m[s],
+                             res.ski_free_moment_Nm[s] / 10.0]) for s in T.SIDES]),
+                        res.activation, res.norm_tendon_force, res.norm_tendon_force_rate,
+                        res.muscle_excitation)
+    for k, tol in (("dyn", 1e-5), ("q", 1e-6), ("v", 1e-5), ("act", 1e-5), ("ft", 1e-5),
+                   ("contraction", 1e-5)):
+        assert np.abs(d[k]).max() < tol, (k, np.abs(d[k]).max())
+    assert res.stats["guess"]["torque_iterations"] > 0

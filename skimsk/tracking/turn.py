@@ -70,7 +70,7 @@ class TrackingOptions:
     w2: float = 10.0                    # effort weight
     w3: float = 1e-3                    # smoothness weight
     effort_exponent: float = 2.0        # p in sum |e|^p
-    initial_guess: str = "data"         # or "schussing"
+    initial_guess: str = "data"         # or "schussing"; muscle-driven also "tracking"
     muscles: bool = False               # the 94 muscles (+ weak reserve torques) drive the joints
     reserve_Nm: float = 20.0            # muscle-driven: reserve actuators' tau_max
     reserve_weight: float = 10.0        # muscle-driven: reserves' effort weight over the muscles'
@@ -94,14 +94,20 @@ class TrackingOptions:
     max_iter: int = 1000
     tol: float = 1e-6
     print_level: int = 0
+    expand: bool = True                 # IPOPT's functions as SX (faster calls, slower build)
+    ipopt_options: dict | None = None   # extra IPOPT options (names without "ipopt.")
 
     def __post_init__(self):
         tr.check_scheme(self.scheme)
         if not (isinstance(self.nodes, (int, np.integer)) and self.nodes >= 3):
             raise InputError(f"tracking: nodes = {self.nodes!r} must be an integer >= 3")
-        if self.initial_guess not in ("data", "schussing"):
-            raise InputError(f"tracking: initial_guess {self.initial_guess!r} must be 'data' or "
-                             "'schussing'")
+        if self.initial_guess not in ("data", "schussing", "tracking"):
+            raise InputError(f"tracking: initial_guess {self.initial_guess!r} must be 'data', "
+                             "'schussing' or (muscle-driven) 'tracking'")
+        if self.initial_guess == "tracking" and not self.muscles:
+            raise InputError("tracking: initial_guess 'tracking' (a torque-driven tracking "
+                             "solution + muscle redundancy) is for the muscle-driven problem; "
+                             "torque-driven use 'data'")
         if not self.effort_exponent >= 1:
             raise InputError(f"tracking: effort_exponent {self.effort_exponent} must be >= 1")
         for k in ("w1", "w2", "w3", "mu", "cda_m2", "rho_kgpm3"):
@@ -138,6 +144,7 @@ class TrackingResult:
     activation: np.ndarray | None = None
     muscle_excitation: np.ndarray | None = None
     norm_tendon_force: np.ndarray | None = None
+    norm_tendon_force_rate: np.ndarray | None = None     # dF_T~/dt (1/s)
     muscle_force_N: np.ndarray | None = None
     norm_fiber_length: np.ndarray | None = None
     muscle_moment_Nm: np.ndarray | None = None   # (N, nv) generalized muscle forces
@@ -391,6 +398,44 @@ def _guess(model, node, tn, qd, vd, ad, opts, weight_N, tmax, mus=None, refs=())
     return [Q, V, A, np.clip(rest / tmax, -1.0, 1.0), C, ACT, FT, DFT]
 
 
+def tracking_guess(model, motion, opts, node, tn, qd, weight_N, tmax, mus, refs):
+    """Muscle-driven guess ``"tracking"`` (:mod:`skimsk.tracking.guess`): the torque-driven
+    tracking solution on the same mesh (same objective weights; mesh point 0 tracked as in the
+    muscle-driven problem), static optimization on its joint moments with the OCP's linearized
+    paths, the muscle states consistent with the defects. Returns the guess blocks [Q, V, A, E,
+    C, ACT, FT, DFT, EX] (N, n) and a report (torque-driven iterations and CPU s, clips)."""
+    from dataclasses import replace
+
+    from .guess import muscle_guess
+    pm = model.pin_model
+    nv, N = pm.nv, len(tn)
+    first = opts.muscles if opts.track_first_node is None else opts.track_first_node
+    t0 = time.process_time()
+    tq = simulate(model, motion, replace(opts, muscles=False, initial_guess="data",
+                                         track_first_node=first, ipopt_options=None))
+    t_tq = time.process_time() - t0
+    Q, V, A = tq.q, tq.v, tq.a
+    na = len(tmax)
+    m = len(mus.muscles)
+    C = np.column_stack([np.column_stack([tq.ski_force_N[s] / weight_N, tq.ski_cop_local_m[s],
+                                          tq.ski_free_moment_Nm[s] / 10.0]) for s in SIDES])
+    zero = np.zeros((m, N))
+    need = np.array(node.map(N)(Q.T, V.T, A.T, np.zeros((na, N)), C.T, zero, zero, zero,
+                                *refs)[0]).T[:, ROOT_NV:] * weight_N
+    L0 = np.array(refs[1])
+    D = np.array(refs[2]).reshape(m, N, nv).transpose(1, 0, 2)    # (N, m, nv) dL/dq at q_d
+    L = L0.T + np.einsum("tmq,tq->tm", D, Q - qd)
+    vmt = np.einsum("tmq,tq->tm", D, V)
+    R = -D[:, :, ROOT_NV:]
+    g = muscle_guess(opts.scheme, tn, L, vmt, R, need, mus.muscles, mus.curves,
+                     _actuators(model), tmax, actuator_weights(model, opts),
+                     opts.effort_exponent)
+    report = {"torque_iterations": tq.stats["iterations"], "torque_cpu_s": round(t_tq, 3),
+              "clipped": g.clipped}
+    return ([Q, V, A, g.actuator_excitation, C, g.activation, g.tendon_force,
+             g.tendon_force_rate / 10.0, g.excitation], report)
+
+
 def simulate(model, motion: Motion, options: TrackingOptions = TrackingOptions()) -> TrackingResult:
     """Track ``motion`` (the measured kinematics in the model's coordinate order, rad/m) with
     the skier ``model`` (MskModel with skis ``ski_r``/``ski_l``; its muscles when
@@ -489,18 +534,30 @@ def simulate(model, motion: Motion, options: TrackingOptions = TrackingOptions()
         lbx += [np.full(m * N, amin), np.zeros(m * N), np.full(m * N, -10.0), np.full(m * N, amin)]
         ubx += [np.ones(m * N), np.full(m * N, 5.0), np.full(m * N, 10.0), np.ones(m * N)]
     lbx, ubx = np.concatenate(lbx), np.concatenate(ubx)
-    g0 = _guess(model, node, tn, qd, vd, ad, opts, weight_N, tmax, mus,
-                refs if mus is not None else ())
-    if mus is not None:
-        g0.append(g0[5])                             # excitations = activations
+    t_guess = time.process_time()
+    guess_report = {}
+    if opts.initial_guess == "tracking":
+        g0, guess_report = tracking_guess(model, motion, opts, node, tn, qd, weight_N, tmax,
+                                          mus, refs)
+    else:
+        g0 = _guess(model, node, tn, qd, vd, ad, opts, weight_N, tmax, mus,
+                    refs if mus is not None else ())
+        if mus is not None:
+            g0.append(g0[5])                         # excitations = activations
+    guess_cpu = time.process_time() - t_guess
     x0 = np.clip(np.concatenate([np.asarray(x, float).ravel() for x in g0]), lbx, ubx)
     ipopt = {"ipopt.print_level": opts.print_level, "print_time": False, "ipopt.sb": "yes",
              "ipopt.tol": opts.tol, "ipopt.max_iter": opts.max_iter,
              "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
-             "expand": True}
+             "expand": bool(opts.expand)}
     if mus is not None:       # De Groote's muscle states are stiff: accept a looser optimum
         ipopt.update({"ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
                       "ipopt.acceptable_constr_viol_tol": 1e-5})
+    if opts.initial_guess == "tracking":    # the guess is near the optimum: start there,
+        ipopt.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3,  # not
+                      "ipopt.warm_start_bound_push": 1e-6,         # pushed 1e-2 off bounds
+                      "ipopt.warm_start_mult_bound_push": 1e-6})
+    ipopt.update({f"ipopt.{k}": v for k, v in (opts.ipopt_options or {}).items()})
     solver = ca.nlpsol("tracking", "ipopt", {"x": X, "f": J, "g": G}, ipopt)
     t_solve = time.process_time()
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -512,7 +569,8 @@ def simulate(model, motion: Motion, options: TrackingOptions = TrackingOptions()
                           st.get("return_status", "?"), st.get("iter_count"), xs)
     return _result(model, node, opts, xs, tn, qd, names, tmax, weight_N, st, mus,
                    refs if mus is not None else (),
-                   {"build_cpu_s": t_solve - t_build, "solve_cpu_s": t_end - t_solve,
+                   {"build_cpu_s": t_solve - t_build - guess_cpu, "guess_cpu_s": guess_cpu,
+                    "solve_cpu_s": t_end - t_solve, "guess": guess_report,
                     "objective": float(sol["f"]), "n_variables": int(X.numel()),
                     "n_constraints": int(G.numel())})
 
@@ -577,7 +635,8 @@ def _result(model, node, opts, xs, tn, qd, names, tmax, weight_N, st, mus, refs,
         stats["actuator_peak_Nm"] = {f"{k}:{n}": round(float(v), 2) for k, n, v in
                                      zip(kinds, names, np.abs(tq).max(0))}
         mkw = {"muscles": tuple(ms.names), "activation": ACT, "muscle_excitation": EX,
-                   "norm_tendon_force": FT, "muscle_force_N": FT * ms.f0_N,
+                   "norm_tendon_force": FT, "norm_tendon_force_rate": 10.0 * DFT,
+                   "muscle_force_N": FT * ms.f0_N,
                    "norm_fiber_length": np.asarray(fib.norm_length),
                    "muscle_moment_Nm": -np.einsum("tmq,tm->tq", dL, FT * ms.f0_N)}
     return TrackingResult(tn, tuple(model.coordinates), Q, V, A, qd, names, E, E * tmax, F, P, Pl,
