@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import tempfile
 import time
@@ -36,6 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
+# one core, as the target says: CasADi's OpenBLAS (MUMPS' dense fronts) would otherwise spin
+# threads, which on a loaded machine costs CPU time for nothing; set before casadi loads
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))

@@ -263,6 +263,29 @@ def test_guess_activation_and_excitation_inverses():
                                atol=1e-9)
 
 
+def test_guess_reachable_activation_meets_the_defects():
+    """A target activation jumping faster than the activation dynamics allow (0.01 -> 1 -> 0.01
+    in 10 ms steps): the reachable activations meet each scheme's defects with excitations in
+    [0.01, 1] from inverting da/dt, follow the target where it is reachable, and lag where not."""
+    from skimsk.muscles import degroote as dg
+    from skimsk.tracking.guess import (
+        excitation_from_activation,
+        reachable_activation,
+        state_rates,
+    )
+    h = 0.01
+    tgt = np.array([0.01, 0.01, 1.0, 1.0, 1.0, 0.01, 0.01, 0.3, 0.31, 0.32])[:, None]
+    for scheme in tr.SCHEMES:
+        a = reachable_activation(scheme, h, tgt, dg.OPENSIM, 0.01)
+        adot = state_rates(scheme, h, a, first=np.zeros(1))
+        e = excitation_from_activation(adot, a, dg.OPENSIM, 0.0, 2.0)
+        assert e.min() > 0.01 - 1e-6 and e.max() < 1.0 + 1e-6, scheme
+        ad = dg.activation_derivative(np.clip(e, 0.01, 1.0), a, dg.OPENSIM)
+        np.testing.assert_allclose(tr.defects(scheme, h, a.T, ad.T), 0.0, atol=1e-8)
+        assert a[2, 0] < 0.9 and a[6, 0] > 0.02      # the jumps are out of reach in 10 ms
+        assert abs(a[9, 0] - 0.32) < 0.02              # the slow ramp is followed
+
+
 def _glide_motion(skier, n=21, duration=0.4):
     from skimsk.types import Motion
     t = np.linspace(0.0, duration, n)

@@ -78,6 +78,62 @@ def activation_from_tendon_force(l_mt, v_mt, ft, dft, muscles, curves) -> np.nda
     return -r0 / np.where(np.abs(slope) > 1e-12, slope, 1e-12)
 
 
+def tendon_force_from_activation(a, l_mt, v_mt, dft, muscles, curves, ft_max: float = 5.0,
+                                 iters: int = 60):
+    """Normalized tendon forces in [0, ft_max] that zero the contraction residual at the
+    activations a with the rates dft held (bisection; the residual falls as F_T~ grows: a
+    longer tendon, a shorter fibre); the end with the smaller |residual| when no root."""
+    from ..muscles import degroote as dg
+    par = (muscles.l_opt_m, muscles.l_slack_m, muscles.alpha_opt_rad, muscles.v_max_lopt_per_s,
+           curves)
+    r = lambda f: np.asarray(dg.contraction_residual(a, l_mt, v_mt, f, dft, *par), float)
+    lo, hi = np.zeros(np.shape(a)), np.full(np.shape(a), ft_max)
+    r_lo, r_hi = r(lo), r(hi)
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        pos = r(mid) > 0
+        lo, hi = np.where(pos, mid, lo), np.where(pos, hi, mid)
+    f = 0.5 * (lo + hi)
+    bracket = (r_lo > 0) & (r_hi < 0)
+    return np.where(bracket, f, np.where(np.abs(r_lo) < np.abs(r_hi), 0.0, ft_max))
+
+
+def reachable_activation(scheme: str, h: float, target, curves, lo: float, hi: float = 1.0,
+                         iters: int = 50) -> np.ndarray:
+    """Activations (N, m) nearest the ``target`` (N, m) node by node that the activation
+    dynamics reach under the scheme with excitations in [lo, hi]: a_0 = target_0 (clipped);
+    a_{k+1} = target_{k+1} when an excitation in bounds gives it, else the solution of the
+    defect with the excitation at the bound (bisection: the defect grows with a_{k+1}).
+    Trapezoidal: the rate at point 0 is da/dt(a_0, a_0) = 0."""
+    from ..muscles import degroote as dg
+    tr.check_scheme(scheme)
+    tgt = np.clip(np.asarray(target, float), lo, hi)
+    a = np.empty_like(tgt)
+    a[0] = tgt[0]
+    rate = np.zeros_like(tgt[0])
+    trap = scheme == "trapezoidal"
+    for k in range(len(tgt) - 1):
+        need = (tgt[k + 1] - a[k]) / h
+        if trap:
+            need = 2.0 * need - rate
+        e = excitation_from_activation(need, tgt[k + 1], curves, lo, hi)
+        e_c = np.clip(e, lo, hi)
+        ok = np.abs(np.asarray(dg.activation_derivative(e_c, tgt[k + 1], curves)) - need) \
+            <= 1e-9 * np.maximum(1.0, np.abs(need))
+        # the defect a - a_k - h (w_k rate_k + w adot(e_c, a)) with e_c at its bound
+        wk, w1 = (0.5, 0.5) if trap else (0.0, 1.0)
+        dfn = lambda x: x - a[k] - h * (wk * rate + w1 * np.asarray(
+            dg.activation_derivative(e_c, x, curves)))
+        x_lo, x_hi = np.full_like(e, lo), np.full_like(e, hi)
+        for _ in range(iters):
+            mid = 0.5 * (x_lo + x_hi)
+            pos = dfn(mid) > 0
+            x_lo, x_hi = np.where(pos, x_lo, mid), np.where(pos, mid, x_hi)
+        a[k + 1] = np.where(ok, tgt[k + 1], 0.5 * (x_lo + x_hi))
+        rate = np.asarray(dg.activation_derivative(e_c, a[k + 1], curves)) if trap else rate
+    return a
+
+
 def excitation_from_activation(adot, a, curves, lo: float, hi: float = 1.0, iters: int = 60):
     """Excitations e in [lo, hi] (arrays like a) with da/dt(e, a) = adot (1/s) of De Groote's
     activation dynamics (increasing in e: bisection); clipped at the bounds when out of reach."""
@@ -95,11 +151,15 @@ def excitation_from_activation(adot, a, curves, lo: float, hi: float = 1.0, iter
 
 def muscle_guess(scheme: str, time_s, l_mt, v_mt, moment_arms, need_Nm, muscles, curves,
                  actuators, tau_max_Nm, weights, exponent: float = 2.0,
-                 min_activation: float = 0.01, ft_max: float = 5.0) -> MuscleGuess:
+                 min_activation: float = 0.01, ft_max: float = 5.0, passes: int = 4
+                 ) -> MuscleGuess:
     """The muscle states and controls of the guess (module doc) on the mesh ``time_s`` (N,)
     (uniform), from the muscle-tendon lengths and lengthening speeds (N, m) and moment arms
     (N, m, na) along the guessed motion, the joint moments it needs ``need_Nm`` (N, na) at the
-    actuated coordinates ``actuators``, their tau_max (na,) and effort weights (na,)."""
+    actuated coordinates ``actuators``, their tau_max (na,) and effort weights (na,). Where the
+    static-optimization force needs an activation out of [min_activation, 1] with the elastic
+    tendon, the tendon force becomes the one the bound gives (``passes`` times, the rates
+    renewed) and the reserves take the moment difference."""
     from ..muscles.redundancy import static_optimization
     t = np.asarray(time_s, float)
     h = float(t[1] - t[0])
@@ -109,10 +169,19 @@ def muscle_guess(scheme: str, time_s, l_mt, v_mt, moment_arms, need_Nm, muscles,
                              exponent=exponent, reserve_Nm=s, min_activation=min_activation,
                              curves=curves)
     ft = np.clip(so.force_N / muscles.f0_N, 0.0, ft_max)
+    for _ in range(passes):             # where the activation is out of reach, the tendon
+        dft = state_rates(scheme, h, ft)    # force the reachable one gives (rate held), again
+        a_raw = activation_from_tendon_force(l_mt, v_mt, ft, dft, muscles, curves)
+        act = reachable_activation(scheme, h, a_raw, curves, min_activation)
+        out = np.abs(act - a_raw) > 1e-9
+        if not out.any():
+            break
+        ft = np.where(out, tendon_force_from_activation(act, l_mt, v_mt, dft, muscles, curves,
+                                                        ft_max), ft)
     dft = state_rates(scheme, h, ft)
     a_raw = activation_from_tendon_force(l_mt, v_mt, ft, dft, muscles, curves)
-    act = np.clip(a_raw, min_activation, 1.0)
-    adot = state_rates(scheme, h, act)
+    act = reachable_activation(scheme, h, a_raw, curves, min_activation)
+    adot = state_rates(scheme, h, act, first=np.zeros(act.shape[1]))   # da/dt(a_0, a_0) = 0
     ex_raw = excitation_from_activation(adot, act, curves, 0.0, 2.0)
     ex = np.clip(ex_raw, min_activation, 1.0)
     mm = np.einsum("tmc,tm->tc", np.asarray(moment_arms, float), ft * muscles.f0_N)
