@@ -299,32 +299,35 @@ def _glide_motion(skier, n=21, duration=0.4):
 
 def _muscle_defects(skier, opts, W, tn, qd, Q, V, A, E, C, ACT, FT, DFT, EX):
     """The muscle-driven problem's defects from numpy (Pinocchio, the surrogate's numpy
-    lengths and moment arms at q_ref = qd, De Groote's curves): dict of (N-1 or N, n) arrays,
+    lengths and moment arms at q_ref = qd, De Groote's curves with the model's
+    constants): dict of (N-1 or N, n) arrays,
     scaled as in the OCP (dynamics over W)."""
     from skimsk.muscles import degroote as dg
     from skimsk.muscles.params import muscle_set
     from skimsk.muscles.surrogate import skier_surrogate
     from skimsk.tracking.turn import actuator_max
+    from skimsk.muscles.collocation import model_curves
     ms = muscle_set(skier)
+    cv = model_curves(ms)                                  # the model's tendon strain, taus
     Lr, R, _ = skier_surrogate().select(ms.names).evaluate(qd, skier.coordinates)
     L = Lr - np.einsum("tmq,tq->tm", R, Q - qd)          # paths linearized about qd
     vmt = -np.einsum("tmq,tq->tm", R, V)
     h = float(tn[1] - tn[0])
     tmax = actuator_max(skier, opts)
-    topt = replace(opts, muscles=False)                   # no actuator in _node_numpy: E below
+    topt = replace(opts, muscles=False, initial_guess="data")                 # no actuator in _node_numpy: E below
     dyn = []
     for k in range(len(tn)):
         d0 = _node_numpy(skier, topt, W, Q[k], V[k], A[k], np.zeros(13), C[k])
         gen = np.r_[np.zeros(6), tmax * E[k]] + R[k].T @ (ms.f0_N * FT[k])
         dyn.append(d0 - gen / W)
-    ad = dg.activation_derivative(EX, ACT, dg.OPENSIM)
+    ad = dg.activation_derivative(EX, ACT, cv)
     return {"dyn": np.array(dyn),
             "q": tr.defects(opts.scheme, h, Q.T, V.T).T, "v": tr.defects(opts.scheme, h, V.T, A.T).T,
             "act": tr.defects(opts.scheme, h, ACT.T, ad.T).T,
             "ft": tr.defects(opts.scheme, h, FT.T, DFT.T).T,
             "contraction": dg.contraction_residual(ACT, L, vmt, FT, DFT, ms.l_opt_m, ms.l_slack_m,
                                                    ms.alpha_opt_rad, ms.v_max_lopt_per_s,
-                                                   dg.OPENSIM)}
+                                                   cv)}
 
 
 @pytest.mark.slow            # the 94 muscles' paths, a 5-node torque-driven and muscle-driven solve
