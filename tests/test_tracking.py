@@ -244,7 +244,10 @@ def test_guess_activation_and_excitation_inverses():
     from types import SimpleNamespace
 
     from skimsk.muscles import degroote as dg
-    from skimsk.tracking.guess import activation_from_tendon_force, excitation_from_activation
+    from skimsk.tracking.guess import (
+        activation_from_tendon_force,
+        excitation_from_activation,
+    )
     rng = np.random.default_rng(2)
     ms = SimpleNamespace(l_opt_m=np.array([0.1, 0.08, 0.05]),
                          l_slack_m=np.array([0.2, 0.35, 0.25]),
@@ -303,10 +306,10 @@ def _muscle_defects(skier, opts, W, tn, qd, Q, V, A, E, C, ACT, FT, DFT, EX):
     constants): dict of (N-1 or N, n) arrays,
     scaled as in the OCP (dynamics over W)."""
     from skimsk.muscles import degroote as dg
+    from skimsk.muscles.collocation import model_curves
     from skimsk.muscles.params import muscle_set
     from skimsk.muscles.surrogate import skier_surrogate
     from skimsk.tracking.turn import actuator_max
-    from skimsk.muscles.collocation import model_curves
     ms = muscle_set(skier)
     cv = model_curves(ms)                                  # the model's tendon strain, taus
     Lr, R, _ = skier_surrogate().select(ms.names).evaluate(qd, skier.coordinates)

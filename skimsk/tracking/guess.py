@@ -112,6 +112,7 @@ def reachable_activation(scheme: str, h: float, target, curves, lo: float, hi: f
     a[0] = tgt[0]
     rate = np.zeros_like(tgt[0])
     trap = scheme == "trapezoidal"
+    wk, w1 = (0.5, 0.5) if trap else (0.0, 1.0)
     for k in range(len(tgt) - 1):
         need = (tgt[k + 1] - a[k]) / h
         if trap:
@@ -121,13 +122,11 @@ def reachable_activation(scheme: str, h: float, target, curves, lo: float, hi: f
         ok = np.abs(np.asarray(dg.activation_derivative(e_c, tgt[k + 1], curves)) - need) \
             <= 1e-9 * np.maximum(1.0, np.abs(need))
         # the defect a - a_k - h (w_k rate_k + w adot(e_c, a)) with e_c at its bound
-        wk, w1 = (0.5, 0.5) if trap else (0.0, 1.0)
-        dfn = lambda x: x - a[k] - h * (wk * rate + w1 * np.asarray(
-            dg.activation_derivative(e_c, x, curves)))
         x_lo, x_hi = np.full_like(e, lo), np.full_like(e, hi)
         for _ in range(iters):
             mid = 0.5 * (x_lo + x_hi)
-            pos = dfn(mid) > 0
+            pos = mid - a[k] - h * (wk * rate + w1 * np.asarray(
+                dg.activation_derivative(e_c, mid, curves))) > 0
             x_lo, x_hi = np.where(pos, x_lo, mid), np.where(pos, mid, x_hi)
         a[k + 1] = np.where(ok, tgt[k + 1], 0.5 * (x_lo + x_hi))
         rate = np.asarray(dg.activation_derivative(e_c, a[k + 1], curves)) if trap else rate
