@@ -67,6 +67,7 @@ def summary(res, acl: dict | None = None, solve_s: float | None = None) -> dict:
         "status": st["return_status"], "iterations": st["iterations"],
         "solve_s": round(float(solve_s if solve_s is not None else st["solve_cpu_s"]), 3),
         "solve_cpu_s": round(st["solve_cpu_s"], 3), "build_cpu_s": round(st["build_cpu_s"], 3),
+        "guess_cpu_s": round(st.get("guess_cpu_s", 0.0), 3),
         "objective": st["objective"], "nodes": st["nodes"], "scheme": st["scheme"],
         "rmsd_deg": {c: round(v, 4) for c, v in rot.items()},
         "rmsd_deg_max": round(max(rot.values()), 4),

@@ -554,8 +554,8 @@ def simulate(model, motion: Motion, options: TrackingOptions = TrackingOptions()
         ipopt.update({"ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
                       "ipopt.acceptable_constr_viol_tol": 1e-5})
     if opts.initial_guess == "tracking":    # the guess is near the optimum: start there,
-        ipopt.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3,  # not
-                      "ipopt.warm_start_bound_push": 1e-6,         # pushed 1e-2 off bounds
+        ipopt.update({"ipopt.warm_start_init_point": "yes",  # not pushed 1e-2 off its bounds
+                      "ipopt.mu_init": 1e-3, "ipopt.warm_start_bound_push": 1e-6,
                       "ipopt.warm_start_mult_bound_push": 1e-6})
     ipopt.update({f"ipopt.{k}": v for k, v in (opts.ipopt_options or {}).items()})
     solver = ca.nlpsol("tracking", "ipopt", {"x": X, "f": J, "g": G}, ipopt)
@@ -736,7 +736,8 @@ def simulate_setup(setup: dict, output_dir: str) -> dict:
     res = simulate(model, motion, opts)
     wall = time.perf_counter() - t0
     acl, idl = acl_from_result(model, res)
-    summ = summary(res, acl, solve_s=res.stats["build_cpu_s"] + res.stats["solve_cpu_s"])
+    st = res.stats
+    summ = summary(res, acl, solve_s=st["guess_cpu_s"] + st["build_cpu_s"] + st["solve_cpu_s"])
     summ["wall_s"] = round(wall, 3)
     write_outputs(model, res, output_dir, acl, idl, {"wall_s": wall})
     atomic_write_text(Path(output_dir) / "summary.json", json.dumps(summ, indent=1))
