@@ -58,14 +58,17 @@ class _Problem:
         J'WJ (T, nv, nv), from one crba per frame on the marker-mass model (see kinematics); for
         many frames the marker positions from the batched kinematics (:mod:`skimsk.model.batch`)
         instead of Pinocchio's per-joint placements; all from ``native`` when it is compiled."""
-        if self.native is not None:
-            cost, g, H = self.native(Q, X, W)
-            if self.task_idx.size:
-                e = Q[:, self.task_idx] - self.task_val
-                cost += (e * e) @ self.task_w
-                g[:, self.task_idx] += self.task_w * e
-                H[:, self.task_idx, self.task_idx] += self.task_w
-            return cost, g, H
+        cost, g, H = (self.native(Q, X, W) if self.native is not None
+                      else self._marker_terms(Q, X, W))
+        if self.task_idx.size:
+            e = Q[:, self.task_idx] - self.task_val
+            cost += (e * e) @ self.task_w
+            g[:, self.task_idx] += self.task_w * e
+            H[:, self.task_idx, self.task_idx] += self.task_w
+        return cost, g, H
+
+    def _marker_terms(self, Q, X, W):
+        """The marker part of :meth:`evaluate` with Pinocchio and numpy."""
         if Q.shape[0] >= BATCH_MIN_FRAMES and self.bm.ok:
             P, J6, H = self._kinematics_batch(Q)
         else:
@@ -102,11 +105,6 @@ class _Problem:
                 H -= (Jm * np.repeat(dw, 3, axis=1)[:, :, None]).transpose(0, 2, 1) @ Jm
             else:
                 np.add.at(H, t_, -dw[t_, m_][:, None, None] * (Jm.transpose(0, 2, 1) @ Jm))
-        if self.task_idx.size:
-            e = Q[:, self.task_idx] - self.task_val
-            cost += (e * e) @ self.task_w
-            g[:, self.task_idx] += self.task_w * e
-            H[:, self.task_idx, self.task_idx] += self.task_w
         return cost, g, H
 
     def step(self, Q, g, H, lam):
