@@ -72,6 +72,20 @@ def _points(sweep, study):
     return out
 
 
+def _series(sweep, key, value, what):
+    """(value of the study's setting, value(run, summary)) of the finished runs of the one-key
+    study ``key`` where ``value`` is not None, or a result dict saying why there are fewer
+    than two (``what``: what a run must have)."""
+    st = _study(sweep, key)
+    if st is None:
+        return None, {"holds": None, "note": f"no study of {key} in this sweep"}
+    pts = [(v, value(r, s)) for v, r, s in _points(sweep, st) if s is not None]
+    pts = [(v, x) for v, x in pts if x is not None]
+    if len(pts) < 2:
+        return None, {"holds": None, "note": f"{len(pts)} finished runs {what}"}
+    return pts, None
+
+
 def _spearman(x, y):
     from scipy.stats import spearmanr
     if len(x) < 2 or np.ptp(x) == 0 or np.ptp(y) == 0:
@@ -80,12 +94,9 @@ def _spearman(x, y):
 
 
 def effort_weight(sweep) -> dict:
-    st = _study(sweep, "objective.w2")
-    if st is None:
-        return {"holds": None, "note": "no study of objective.w2 in this sweep"}
-    pts = [(v, s) for v, _, s in _points(sweep, st) if s is not None]
-    if len(pts) < 2:
-        return {"holds": None, "note": f"{len(pts)} finished runs of the w2 study"}
+    pts, why = _series(sweep, "objective.w2", lambda run, s: s, "of the w2 study")
+    if why:
+        return why
     w2 = [v for v, _ in pts]
     rho = {}
     for k in ("mean_activation", "rmsd_deg_max", "peak_acl_N"):
@@ -110,13 +121,10 @@ def _excitation_cv(run) -> float | None:
 
 
 def effort_exponent(sweep) -> dict:
-    st = _study(sweep, "objective.effort_exponent")
-    if st is None:
-        return {"holds": None, "note": "no study of objective.effort_exponent in this sweep"}
-    pts = [(v, _excitation_cv(r)) for v, r, s in _points(sweep, st) if s is not None]
-    pts = [(v, cv) for v, cv in pts if cv is not None]
-    if len(pts) < 2:
-        return {"holds": None, "note": f"{len(pts)} finished runs with controls.sto"}
+    pts, why = _series(sweep, "objective.effort_exponent", lambda run, s: _excitation_cv(run),
+                       "with controls.sto")
+    if why:
+        return why
     return {"p": [v for v, _ in pts], "excitation_cv": [round(cv, 4) for _, cv in pts],
             "holds": bool(pts[-1][1] < pts[0][1])}
 
@@ -133,13 +141,10 @@ def _angles_deg(run):
 
 
 def mesh(sweep) -> dict:
-    st = _study(sweep, "collocation.nodes")
-    if st is None:
-        return {"holds": None, "note": "no study of collocation.nodes in this sweep"}
-    pts = [(v, _angles_deg(r)) for v, r, s in _points(sweep, st) if s is not None]
-    pts = [(v, a) for v, a in pts if a is not None]
-    if len(pts) < 2:
-        return {"holds": None, "note": f"{len(pts)} finished runs with simulated.mot"}
+    pts, why = _series(sweep, "collocation.nodes", lambda run, s: _angles_deg(run),
+                       "with simulated.mot")
+    if why:
+        return why
     (n0, (t0, c0, q0)), (n1, (t1, c1, q1)) = pts[0], pts[-1]
     diff = {}
     for j, c in enumerate(c0):
@@ -200,13 +205,10 @@ def _synergist_spread(run) -> dict | None:
 
 def synergists(sweep) -> dict:
     """The effort exponent's redistribution of activation among synergists (muscle-driven)."""
-    st = _study(sweep, "objective.effort_exponent")
-    if st is None:
-        return {"holds": None, "note": "no study of objective.effort_exponent in this sweep"}
-    pts = [(v, _synergist_spread(r)) for v, r, s in _points(sweep, st) if s is not None]
-    pts = [(v, d) for v, d in pts if d is not None]
-    if len(pts) < 2:
-        return {"holds": None, "note": f"{len(pts)} finished runs with muscles.sto"}
+    pts, why = _series(sweep, "objective.effort_exponent",
+                       lambda run, s: _synergist_spread(run), "with muscles.sto")
+    if why:
+        return why
     lo, hi = pts[0][1], pts[-1][1]
     changed = {g: round(hi["cv"][g] - lo["cv"][g], 4) for g in lo["cv"] if g in hi["cv"]}
     return {"p": [v for v, _ in pts], "synergist_cv": [round(d["cv_mean"], 4) for _, d in pts],
