@@ -260,6 +260,7 @@ def _by_name(labels: list[str]) -> list[str]:
     return [n if parts == [""] else f"{n}[{' / '.join(p for p in parts if p)}]"
             for n, parts in out.items()]
 
+
 def _reject_weak(chain, info) -> None:
     """A stage's selection is no explanation when it explains less than 40 % of the stage's gap
     above its noise floor (E / (1 - floor²/gap²)), or (dynamic stage) when the re-run leaves the
